@@ -1,0 +1,282 @@
+"""GraspDice-v1: grasp a dice from the Kinova Gen3's wrist camera."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs.actor import Actor
+from mani_skill.utils.structs.pose import Pose
+from mani_skill.utils.structs.types import SimConfig
+from transforms3d.euler import euler2quat
+
+from .kinova_gen3 import ASSET_DIR, OPTICAL_TO_SAPIEN, KinovaGen3
+
+# Seed-table rewards (the real robot's first trials), by (dice in sight, grasp air, grasped).
+SEED_REWARDS = dict(off_sight=-100.0, off_sight_air=-120.0, on_sight=-10.0, on_sight_air=-30.0, grasped=300.0)
+OBS_MODES = ("state", "state_dict", "none", "sensor_data", "rgb", "depth", "rgbd", "rgb+segmentation",
+             "rgbd+segmentation")
+REWARD_MODES = ("normalized_dense", "dense", "sparse", "seed", "none")
+WAYPOINT_MODE = "pd_ee_waypoint"
+
+
+@register_env("GraspDice-v1", max_episode_steps=50)
+class GraspDiceEnv(BaseEnv):
+    """
+    **Task Description:**
+    Grasp a dice lying on a table with a Kinova Gen3 arm and lift it, seeing the scene through the wrist camera
+    (``hand_camera``, 64x64 RGB-D by default). The arm starts above the spawn region looking down.
+
+    **Randomizations (built in; ``s2r.randomizers`` adds texture, lighting, camera, object and dynamics):**
+    - the dice's xy position is uniform in a ``spawn_half_size`` square (default 5 cm) under the wrist camera
+    - the dice's yaw is uniform in [0, 2 pi); it lies flat on one of its six faces (the face up is random)
+    - the arm's joints get Gaussian noise (``robot_init_qpos_noise``, default 0.02 rad) around the ``rest`` keyframe
+
+    **Success Conditions:**
+    - the dice is grasped (both fingers push on it) and its bottom is lifted at least ``lift_height`` (5 cm)
+      above the table
+
+    **Also in ``info``:** ``is_grasped``, ``dice_visible`` (the dice centre lies in the wrist camera's frustum),
+    ``grasp_air`` (the gripper closed on nothing), ``lift`` (m), and ``privileged_state`` for critics and experts.
+
+    **Reward modes:** ``normalized_dense`` / ``dense`` (reach, grasp, lift; 5 on success), ``sparse`` (success),
+    ``seed`` (the real robot's table: off-sight -100, off-sight and grasp air -120, on-sight -10, on-sight and
+    grasp air -30, grasped +300).
+
+    **Waypoint mode:** ``control_mode="pd_ee_waypoint"``: each action is an end-effector target (up to 15 cm and
+    0.5 rad from the current pose) tracked for ``waypoint_time`` seconds; use ``max_episode_steps`` 5 to 16.
+    """
+
+    SUPPORTED_ROBOTS = ["kinova_gen3"]
+    SUPPORTED_OBS_MODES = OBS_MODES
+    SUPPORTED_REWARD_MODES = REWARD_MODES
+    agent: KinovaGen3
+
+    lift_height = 0.05
+    table_height = 0.0  # the table top is z = 0, the robot base sits on it
+    spawn_center = (0.50, -0.025)  # between the tcp (x 0.47) and the wrist camera (x 0.526) in the rest pose
+    privileged_dim = 7 + 3 + 1 + 1 + 1
+
+    def __init__(
+        self,
+        *args,
+        robot_uids: str = "kinova_gen3",
+        robot_init_qpos_noise: float = 0.02,
+        dice_size: float = 0.02,
+        spawn_half_size: float = 0.05,
+        waypoint_time: float = 0.5,
+        **kwargs,
+    ):
+        if robot_uids not in self.SUPPORTED_ROBOTS:
+            raise ValueError(f"GraspDice-v1: unknown robot {robot_uids!r}; supported: {', '.join(self.SUPPORTED_ROBOTS)}")
+        obs_mode, reward_mode = kwargs.get("obs_mode"), kwargs.get("reward_mode")
+        if obs_mode is not None and obs_mode not in OBS_MODES:
+            raise ValueError(f"GraspDice-v1: unknown obs_mode {obs_mode!r}; supported: {', '.join(OBS_MODES)}")
+        if reward_mode is not None and reward_mode not in REWARD_MODES:
+            raise ValueError(f"GraspDice-v1: unknown reward_mode {reward_mode!r}; supported: {', '.join(REWARD_MODES)}")
+        if not 0.016 <= dice_size <= 0.025:
+            raise ValueError(f"GraspDice-v1: dice_size {dice_size} m is outside a real dice's 0.016-0.025 m")
+        if not 0.05 <= waypoint_time <= 2.0:
+            raise ValueError(f"GraspDice-v1: waypoint_time {waypoint_time} s must be within 0.05-2.0 s")
+        self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.spawn_half_size = spawn_half_size
+        self.waypoint_time = waypoint_time
+        self.waypoint_mode = kwargs.get("control_mode") == WAYPOINT_MODE
+        # Per-env dice edge (m); the object randomizer changes it, applied at the next reconfiguration.
+        self.dice_sizes = np.full(kwargs.get("num_envs", 1), dice_size, dtype=np.float32)
+        self.randomizer = None  # set by s2r.randomizers.attach(); called at load, reset and step
+        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # -------------------------------------------------------------------------- #
+    # Configuration
+    # -------------------------------------------------------------------------- #
+    @property
+    def _default_sim_config(self):
+        sim_freq = 100
+        control_freq = int(round(1.0 / self.waypoint_time)) if self.waypoint_mode else 20
+        while sim_freq % control_freq:  # keep sim_freq a multiple of the control frequency
+            sim_freq += 1
+        return SimConfig(sim_freq=sim_freq, control_freq=control_freq)
+
+    @property
+    def _default_sensor_configs(self):
+        return []  # the wrist camera comes with the agent (``hand_camera``)
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at(eye=[1.05, 0.75, 0.75], target=[0.3, 0.0, 0.15])
+        return CameraConfig("render_camera", pose, 256, 256, 0.9, 0.01, 10)
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose(p=[0, 0, self.table_height]))
+
+    def _load_lighting(self, options: dict):
+        self.scene.set_ambient_light([0.35, 0.35, 0.35])
+        self.scene.add_directional_light([0.3, 0.2, -1], [0.9, 0.9, 0.9], shadow=self.enable_shadow, shadow_scale=2,
+                                         shadow_map_size=1024)
+        if self.randomizer is not None:
+            self.randomizer.on_load_lighting(self)
+
+    def _load_scene(self, options: dict):
+        # A few boxes instead of ManiSkill's table scene: its ground mesh alone is 20k triangles.
+        table = self.scene.create_actor_builder()
+        top_size, top_center = np.array([1.0, 1.2, 0.04]), np.array([0.35, 0.0, self.table_height - 0.02])
+        table.add_box_collision(sapien.Pose(top_center), top_size / 2)
+        table.add_box_visual(sapien.Pose(top_center), top_size / 2,
+                             material=sapien.render.RenderMaterial(base_color=[0.55, 0.42, 0.3, 1], roughness=0.8))
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                leg = top_center + [sx * 0.45, sy * 0.55, -0.38]
+                table.add_box_visual(sapien.Pose(leg), [0.025, 0.025, 0.36],
+                                     material=sapien.render.RenderMaterial(base_color=[0.3, 0.3, 0.3, 1]))
+        table.initial_pose = sapien.Pose()
+        self.table = table.build_kinematic(name="table")
+        floor = self.scene.create_actor_builder()
+        floor.add_plane_collision(sapien.Pose(p=[0, 0, -0.76], q=euler2quat(0, -np.pi / 2, 0)))
+        floor.add_box_visual(sapien.Pose([0, 0, -0.77]), [3, 3, 0.01],
+                             material=sapien.render.RenderMaterial(base_color=[0.62, 0.62, 0.6, 1], roughness=0.9))
+        floor.initial_pose = sapien.Pose()
+        self.floor = floor.build_static(name="floor")
+
+        if self.randomizer is not None:
+            self.randomizer.on_load_scene(self)
+        # One dice per sub-scene so that each env can have its own size (merged into one Actor view).
+        dice = []
+        for i in range(self.num_envs):
+            s = float(self.dice_sizes[i])
+            b = self.scene.create_actor_builder()
+            b.add_box_collision(half_size=[s / 2] * 3)
+            b.add_visual_from_file(str(ASSET_DIR / "dice" / "dice.obj"), scale=[s] * 3)
+            b.set_scene_idxs([i])
+            b.initial_pose = sapien.Pose(p=[0.47, 0, s / 2])
+            actor = b.build(name=f"dice-{i}")
+            dice.append(actor)
+            self.remove_from_state_dict_registry(actor)
+        self.dice = Actor.merge(dice, name="dice")
+        self.add_to_state_dict_registry(self.dice)
+        self.dice_half_size = torch.as_tensor(self.dice_sizes / 2, device=self.device)
+        if self.randomizer is not None:
+            self.randomizer.on_scene_built(self)
+
+    def _after_reconfigure(self, options):
+        self.hand_camera = self.scene.sensors["hand_camera"]
+
+    # -------------------------------------------------------------------------- #
+    # Episode
+    # -------------------------------------------------------------------------- #
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            qpos = torch.as_tensor(self.agent.keyframes["rest"].qpos, dtype=torch.float32).repeat(b, 1)
+            qpos[:, :7] += torch.randn((b, 7)) * self.robot_init_qpos_noise
+            self.agent.reset(qpos)
+            self.agent.robot.set_pose(sapien.Pose(p=[0, 0, self.table_height]))
+
+            half = self.dice_half_size[env_idx]
+            xyz = torch.zeros((b, 3))
+            xyz[:, 0] = self.spawn_center[0] + (torch.rand(b) * 2 - 1) * self.spawn_half_size
+            xyz[:, 1] = self.spawn_center[1] + (torch.rand(b) * 2 - 1) * self.spawn_half_size
+            xyz[:, 2] = self.table_height + half
+            yaw = torch.rand(b) * 2 * np.pi
+            # which face is up: one of six 90-degree tilts about x or y, then the yaw about z
+            face = torch.randint(0, 6, (b,))
+            tilt = torch.tensor([[0, 0], [np.pi, 0], [np.pi / 2, 0], [-np.pi / 2, 0], [0, np.pi / 2], [0, -np.pi / 2]])[face]
+            self.dice.set_pose(Pose.create_from_pq(xyz, _quat_zyx(yaw, tilt[:, 1], tilt[:, 0])))
+            self.dice_start_z = getattr(self, "dice_start_z", torch.zeros(self.num_envs))
+            self.dice_start_z[env_idx] = xyz[:, 2]
+        if self.randomizer is not None:
+            self.randomizer.on_episode_start(self, env_idx)
+
+    def _before_control_step(self):
+        if self.randomizer is not None:
+            self.randomizer.on_step(self)
+
+    # -------------------------------------------------------------------------- #
+    # Evaluation and reward
+    # -------------------------------------------------------------------------- #
+    def dice_in_camera(self) -> torch.Tensor:
+        """Whether the dice centre projects inside the wrist camera's image and lies in front of it."""
+        cam = self.agent.camera_link.pose * Pose.create(OPTICAL_TO_SAPIEN)
+        rel = cam.inv() * self.dice.pose  # dice in the SAPIEN camera frame: x forward, y left, z up
+        p = rel.p
+        fovy = torch.as_tensor(self.hand_camera.config.fov, device=self.device)
+        cfg = self.hand_camera.config
+        tan_y = torch.tan(fovy / 2)
+        tan_x = tan_y * cfg.width / cfg.height
+        ahead = p[:, 0] > 0.02
+        x = p[:, 0].clamp(min=1e-6)
+        return ahead & (p[:, 1].abs() <= tan_x * x) & (p[:, 2].abs() <= tan_y * x)
+
+    def evaluate(self):
+        is_grasped = self.agent.is_grasping(self.dice)
+        lift = self.dice.pose.p[:, 2] - self.dice_start_z.to(self.device)
+        lifted = lift >= self.lift_height
+        # "grasp air": the fingers closed to less than half the dice without holding it
+        grasp_air = (self.agent.gripper_opening() < self.dice_half_size) & ~is_grasped
+        return {
+            "success": is_grasped & lifted,
+            "is_grasped": is_grasped,
+            "lift": lift,
+            "dice_visible": self.dice_in_camera(),
+            "grasp_air": grasp_air,
+            "privileged_state": self.privileged_state(is_grasped),
+        }
+
+    def privileged_state(self, is_grasped: torch.Tensor) -> torch.Tensor:
+        """What a critic or an expert may know and the actor may not: dice pose, tcp->dice, dice size, grasp."""
+        tcp_to_dice = self.dice.pose.p - self.agent.tcp_pose.p
+        return torch.cat([
+            self.dice.pose.raw_pose, tcp_to_dice, 2 * self.dice_half_size[:, None].float(),
+            is_grasped[:, None].float(), self.agent.gripper_opening()[:, None],
+        ], dim=1)
+
+    def _get_obs_extra(self, info: dict):
+        obs = dict(tcp_pose=self.agent.tcp_pose.raw_pose, gripper_opening=self.agent.gripper_opening()[:, None])
+        if self.obs_mode_struct.use_state:
+            obs.update(dice_pose=self.dice.pose.raw_pose, tcp_to_dice_pos=self.dice.pose.p - self.agent.tcp_pose.p,
+                       is_grasped=info["is_grasped"])
+        return obs
+
+    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        tcp_to_dice = torch.linalg.norm(self.dice.pose.p - self.agent.tcp_pose.p, axis=1)
+        reward = 1 - torch.tanh(10 * tcp_to_dice)
+        is_grasped = info["is_grasped"].float()
+        reward = reward + is_grasped
+        reward = reward + 2 * is_grasped * (info["lift"] / self.lift_height).clamp(0, 1)
+        reward = reward - 0.5 * info["grasp_air"].float()
+        reward[info["success"]] = 5.0
+        return reward
+
+    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return self.compute_dense_reward(obs=obs, action=action, info=info) / 5.0
+
+    def compute_seed_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        visible, air, grasped = info["dice_visible"], info["grasp_air"], info["is_grasped"]
+        r = torch.where(visible, SEED_REWARDS["on_sight"], SEED_REWARDS["off_sight"])
+        r = torch.where(visible & air, SEED_REWARDS["on_sight_air"], r)
+        r = torch.where(~visible & air, SEED_REWARDS["off_sight_air"], r)
+        return torch.where(grasped, SEED_REWARDS["grasped"], r).to(torch.float32)
+
+    def get_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        if self._reward_mode == "seed":
+            return self.compute_seed_reward(obs=obs, action=action, info=info)
+        return super().get_reward(obs=obs, action=action, info=info)
+
+
+def _quat_zyx(yaw: torch.Tensor, pitch: torch.Tensor, roll: torch.Tensor) -> torch.Tensor:
+    """wxyz quaternion of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cy, sy = torch.cos(yaw / 2), torch.sin(yaw / 2)
+    cp, sp = torch.cos(pitch / 2), torch.sin(pitch / 2)
+    cr, sr = torch.cos(roll / 2), torch.sin(roll / 2)
+    return torch.stack([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ], dim=1)
