@@ -71,6 +71,7 @@ class GraspDiceEnv(BaseEnv):
         dice_size: float = 0.02,
         spawn_half_size: float = 0.05,
         waypoint_time: float = 0.5,
+        randomization=None,
         **kwargs,
     ):
         if robot_uids not in self.SUPPORTED_ROBOTS:
@@ -90,7 +91,12 @@ class GraspDiceEnv(BaseEnv):
         self.waypoint_mode = kwargs.get("control_mode") == WAYPOINT_MODE
         # Per-env dice edge (m); the object randomizer changes it, applied at the next reconfiguration.
         self.dice_sizes = np.full(kwargs.get("num_envs", 1), dice_size, dtype=np.float32)
-        self.randomizer = None  # set by s2r.randomizers.attach(); called at load, reset and step
+        # Domain randomization (s2r.randomizers): a profile name / dict, or a RandomizerSet; None = off.
+        if isinstance(randomization, (str, dict)):
+            from s2r.randomizers import load_profile
+
+            randomization = load_profile(randomization)
+        self.randomizer = randomization
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     # -------------------------------------------------------------------------- #
@@ -184,18 +190,29 @@ class GraspDiceEnv(BaseEnv):
             xyz[:, 1] = self.spawn_center[1] + (torch.rand(b) * 2 - 1) * self.spawn_half_size
             xyz[:, 2] = self.table_height + half
             yaw = torch.rand(b) * 2 * np.pi
-            # which face is up: one of six 90-degree tilts about x or y, then the yaw about z
-            face = torch.randint(0, 6, (b,))
-            tilt = torch.tensor([[0, 0], [np.pi, 0], [np.pi / 2, 0], [-np.pi / 2, 0], [0, np.pi / 2], [0, -np.pi / 2]])[face]
+            tilt = torch.as_tensor(FACE_TILTS, dtype=torch.float32)[torch.randint(0, 6, (b,))]
             self.dice.set_pose(Pose.create_from_pq(xyz, _quat_zyx(yaw, tilt[:, 1], tilt[:, 0])))
             self.dice_start_z = getattr(self, "dice_start_z", torch.zeros(self.num_envs))
             self.dice_start_z[env_idx] = xyz[:, 2]
         if self.randomizer is not None:
             self.randomizer.on_episode_start(self, env_idx)
 
+    def _step_action(self, action):
+        if self.randomizer is not None and action is not None and not isinstance(action, dict):
+            action = self.randomizer.on_action(self, torch.as_tensor(action, device=self.device, dtype=torch.float32))
+        return super()._step_action(action)
+
     def _before_control_step(self):
         if self.randomizer is not None:
             self.randomizer.on_step(self)
+
+    def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict:
+        data = super()._get_obs_sensor_data(apply_texture_transforms)
+        if self.randomizer is not None and "rgb" in data.get("hand_camera", {}):
+            rgb = data["hand_camera"]["rgb"]  # the camera's image-level sensor model, after rendering
+            data["hand_camera"]["rgb"] = torch.as_tensor(self.randomizer.on_rgb(self, rgb.cpu().numpy().copy()),
+                                                         device=rgb.device)
+        return data
 
     # -------------------------------------------------------------------------- #
     # Evaluation and reward
@@ -205,10 +222,9 @@ class GraspDiceEnv(BaseEnv):
         cam = self.agent.camera_link.pose * Pose.create(OPTICAL_TO_SAPIEN)
         rel = cam.inv() * self.dice.pose  # dice in the SAPIEN camera frame: x forward, y left, z up
         p = rel.p
-        fovy = torch.as_tensor(self.hand_camera.config.fov, device=self.device)
-        cfg = self.hand_camera.config
-        tan_y = torch.tan(fovy / 2)
-        tan_x = tan_y * cfg.width / cfg.height
+        rc = self.hand_camera.camera._render_cameras[0]
+        tan_y = float(np.tan(rc.fovy / 2))
+        tan_x = float(np.tan(rc.fovx / 2))
         ahead = p[:, 0] > 0.02
         x = p[:, 0].clamp(min=1e-6)
         return ahead & (p[:, 1].abs() <= tan_x * x) & (p[:, 2].abs() <= tan_y * x)
@@ -219,7 +235,7 @@ class GraspDiceEnv(BaseEnv):
         lifted = lift >= self.lift_height
         # "grasp air": the fingers closed to less than half the dice without holding it
         grasp_air = (self.agent.gripper_opening() < self.dice_half_size) & ~is_grasped
-        return {
+        info = {
             "success": is_grasped & lifted,
             "is_grasped": is_grasped,
             "lift": lift,
@@ -227,6 +243,9 @@ class GraspDiceEnv(BaseEnv):
             "grasp_air": grasp_air,
             "privileged_state": self.privileged_state(is_grasped),
         }
+        if self.randomizer is not None:
+            info["randomization"] = self.randomizer.info(self)
+        return info
 
     def privileged_state(self, is_grasped: torch.Tensor) -> torch.Tensor:
         """What a critic or an expert may know and the actor may not: dice pose, tcp->dice, dice size, grasp."""
@@ -267,6 +286,16 @@ class GraspDiceEnv(BaseEnv):
         if self._reward_mode == "seed":
             return self.compute_seed_reward(obs=obs, action=action, info=info)
         return super().get_reward(obs=obs, action=action, info=info)
+
+
+# Which face is up: (roll, pitch) tilts that put each of the six faces on top, before the yaw about z.
+FACE_TILTS = [(0, 0), (np.pi, 0), (np.pi / 2, 0), (-np.pi / 2, 0), (0, np.pi / 2), (0, -np.pi / 2)]
+
+
+def face_quat(yaw: float, face: int) -> np.ndarray:
+    """wxyz quaternion of a dice resting with ``face`` (0-5) up, turned by ``yaw`` about z."""
+    roll, pitch = FACE_TILTS[face]
+    return _quat_zyx(torch.tensor([yaw]), torch.tensor([float(pitch)]), torch.tensor([float(roll)]))[0].numpy()
 
 
 def _quat_zyx(yaw: torch.Tensor, pitch: torch.Tensor, roll: torch.Tensor) -> torch.Tensor:

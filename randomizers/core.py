@@ -1,0 +1,268 @@
+"""The randomizer core: typed distributions, the per-axis randomizer interface, and the set attached to an env.
+
+A randomizer *samples* its parameters from a seeded per-environment RNG and *applies* them to a running
+GraspDice-v1. Everything sampled is kept in ``env.randomizer.last`` and reported in ``info["randomization"]``,
+so any frame can be reproduced from its episode seed.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+
+class ProfileError(ValueError):
+    """A bad profile or range: the message names the key."""
+
+
+@dataclass
+class Range:
+    """A distribution over a scalar (or a fixed-size vector): uniform, loguniform, normal (clipped), choice."""
+
+    dist: str = "uniform"
+    low: float = 0.0
+    high: float = 0.0
+    mean: float = 0.0
+    std: float = 0.0
+    choices: Optional[list] = None
+
+    DISTS = ("uniform", "loguniform", "normal", "choice", "fixed")
+
+    def __post_init__(self):
+        self.validate("range")
+
+    def validate(self, key: str) -> None:
+        if self.dist not in self.DISTS:
+            raise ProfileError(f"{key}: unknown distribution {self.dist!r}; use one of {', '.join(self.DISTS)}")
+        if self.dist in ("uniform", "loguniform", "normal") and self.low > self.high:
+            raise ProfileError(f"{key}: min {self.low} > max {self.high}")
+        if self.dist == "loguniform" and self.low <= 0:
+            raise ProfileError(f"{key}: loguniform needs min > 0, got {self.low}")
+        if self.dist == "normal" and self.std < 0:
+            raise ProfileError(f"{key}: negative std {self.std}")
+        if self.dist == "choice" and not self.choices:
+            raise ProfileError(f"{key}: choice needs a non-empty list")
+
+    @classmethod
+    def parse(cls, spec: Any, key: str) -> "Range":
+        """``x`` (fixed), ``[lo, hi]`` (uniform), ``{uniform|loguniform: [lo, hi]}``, ``{normal: [mean, std],
+        clip: [lo, hi]}``, ``{choice: [...]}``."""
+        try:
+            if isinstance(spec, Range):
+                r = spec
+            elif isinstance(spec, bool) or isinstance(spec, (int, float)):
+                r = cls("fixed", float(spec), float(spec))
+            elif isinstance(spec, (list, tuple)) and len(spec) == 2 and all(isinstance(v, (int, float)) for v in spec):
+                r = cls("uniform", float(spec[0]), float(spec[1]))
+            elif isinstance(spec, dict) and len(set(spec) & {"uniform", "loguniform", "normal", "choice"}) == 1:
+                extra = set(spec) - {"uniform", "loguniform", "normal", "choice", "clip"}
+                if extra:
+                    raise ProfileError(f"{key}: unknown field(s) {', '.join(sorted(extra))}")
+                if "choice" in spec:
+                    r = cls("choice", choices=list(spec["choice"]))
+                elif "normal" in spec:
+                    mean, std = spec["normal"]
+                    lo, hi = spec.get("clip", [mean - 3 * abs(std), mean + 3 * abs(std)])
+                    r = cls("normal", float(lo), float(hi), float(mean), float(std))
+                else:
+                    d = "uniform" if "uniform" in spec else "loguniform"
+                    lo, hi = spec[d]
+                    r = cls(d, float(lo), float(hi))
+            else:
+                raise ProfileError(f"{key}: cannot read {spec!r} as a range; use a number, [min, max], "
+                                   "{{loguniform: [min, max]}}, {{normal: [mean, std]}} or {{choice: [...]}}")
+        except (TypeError, ValueError) as e:
+            if isinstance(e, ProfileError):
+                raise
+            raise ProfileError(f"{key}: cannot read {spec!r} as a range ({e})") from None
+        r.validate(key)
+        return r
+
+    def sample(self, rng: np.random.Generator, size: Optional[int | tuple] = None):
+        if self.dist == "fixed":
+            return np.full(size, self.low) if size is not None else self.low
+        if self.dist == "uniform":
+            return rng.uniform(self.low, self.high, size)
+        if self.dist == "loguniform":
+            return np.exp(rng.uniform(math.log(self.low), math.log(self.high), size))
+        if self.dist == "normal":
+            return np.clip(rng.normal(self.mean, self.std, size), self.low, self.high)
+        idx = rng.integers(0, len(self.choices), size)
+        return np.asarray(self.choices, dtype=object)[idx] if size is not None else self.choices[int(idx)]
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return (self.low, self.high)
+
+    def to_spec(self):
+        if self.dist == "fixed":
+            return self.low
+        if self.dist == "uniform":
+            return [self.low, self.high]
+        if self.dist == "loguniform":
+            return {"loguniform": [self.low, self.high]}
+        if self.dist == "normal":
+            return {"normal": [self.mean, self.std], "clip": [self.low, self.high]}
+        return {"choice": list(self.choices)}
+
+
+def axis_seed(episode_seed: int, axis: str, stream: int = 0) -> np.random.Generator:
+    """An RNG owned by one axis of one episode: the same seed gives the same samples whatever else is on."""
+    return np.random.default_rng([int(episode_seed) & 0xFFFFFFFF, zlib.crc32(axis.encode()), stream])
+
+
+class Randomizer:
+    """One axis. Subclasses declare ``name`` and ``defaults`` (param -> Range spec) and implement the hooks.
+
+    ``sample`` draws one episode's parameters for one env from ``rng``; ``apply`` writes them into the
+    simulator. Hooks not needed by an axis stay no-ops.
+    """
+
+    name: str = ""
+    defaults: dict[str, Any] = {}
+
+    def __init__(self, params: Optional[dict[str, Any]] = None, enabled: bool = True):
+        self.enabled = enabled
+        self.ranges: dict[str, Range] = {}
+        merged = dict(self.defaults)
+        for k, v in (params or {}).items():
+            if k not in self.defaults:
+                raise ProfileError(f"{self.name}.{k}: unknown parameter; known: {', '.join(sorted(self.defaults))}")
+            merged[k] = v
+        for k, v in merged.items():
+            self.ranges[k] = self.parse_param(k, v)
+
+    def parse_param(self, key: str, spec: Any) -> Range:
+        return Range.parse(spec, f"{self.name}.{key}")
+
+    # hooks, called by GraspDiceEnv through RandomizerSet
+    def on_load_scene(self, env, rng: np.random.Generator) -> None: ...
+    def on_load_lighting(self, env) -> None: ...
+    def on_scene_built(self, env) -> None: ...
+    def sample(self, rng: np.random.Generator) -> dict[str, Any]:
+        return {}
+    def apply(self, env, i: int, params: dict[str, Any]) -> None: ...
+    def on_step(self, env, i: int, rng: np.random.Generator) -> None: ...
+    def on_rgb(self, rgb: np.ndarray, params: dict[str, Any], rng: np.random.Generator) -> np.ndarray:
+        return rgb
+
+    def spec(self) -> dict[str, Any]:
+        return {k: r.to_spec() for k, r in self.ranges.items()}
+
+
+@dataclass
+class RandomizerSet:
+    """The axes attached to one env. Called by GraspDiceEnv at load, reset, step and on each rendered frame."""
+
+    axes: list[Randomizer] = field(default_factory=list)
+    profile_name: str = "none"
+    last: list[dict[str, dict]] = field(default_factory=list)
+    """per env: axis -> sampled parameters of the current episode"""
+    adr: Any = None
+    """optional ADR boundary sampler: (axis, param) -> value overrides for this episode"""
+
+    def active(self) -> list[Randomizer]:
+        return [a for a in self.axes if a.enabled]
+
+    def get(self, name: str) -> Optional[Randomizer]:
+        return next((a for a in self.axes if a.name == name), None)
+
+    def _seed(self, env, i: int) -> int:
+        return int(env._episode_seed[i]) if env._episode_seed is not None else 0
+
+    def on_load_scene(self, env) -> None:
+        for a in self.active():
+            a.on_load_scene(env, axis_seed(self._seed(env, 0), a.name, stream=7))
+
+    def on_load_lighting(self, env) -> None:
+        for a in self.active():
+            a.on_load_lighting(env)
+
+    def on_scene_built(self, env) -> None:
+        for a in self.active():
+            a.on_scene_built(env)
+
+    def on_episode_start(self, env, env_idx) -> None:
+        if not self.last:
+            self.last = [dict() for _ in range(env.num_envs)]
+        self._step_rng = getattr(self, "_step_rng", [None] * env.num_envs)
+        for i in [int(j) for j in env_idx]:
+            seed = self._seed(env, i)
+            sample = {}
+            if self.adr is not None:
+                boundary = self.adr.begin_episode(axis_seed(seed, "adr"))
+                if boundary:
+                    sample["adr"] = boundary
+            for a in self.active():
+                params = a.sample(axis_seed(seed, a.name))
+                if self.adr is not None:
+                    params = self.adr.override(a.name, params, axis_seed(seed, a.name, stream=3))
+                a.apply(env, i, params)
+                sample[a.name] = params
+            self.last[i] = sample
+            self._step_rng[i] = np.random.default_rng([seed & 0xFFFFFFFF, 1])
+
+    def on_step(self, env) -> None:
+        for i in range(env.num_envs):
+            for a in self.active():
+                a.on_step(env, i, self._step_rng[i])
+
+    def on_action(self, env, action):
+        for a in self.active():
+            if hasattr(a, "on_action"):
+                action = a.on_action(env, action, [self.last[i].get(a.name, {}) for i in range(env.num_envs)],
+                                     self._step_rng)
+        return action
+
+    def on_rgb(self, env, rgb: np.ndarray) -> np.ndarray:
+        """Image-level sensor model on a rendered uint8 frame batch [N, H, W, 3]."""
+        for a in self.active():
+            if hasattr(a, "on_rgb") and type(a).on_rgb is not Randomizer.on_rgb:
+                for i in range(rgb.shape[0]):
+                    rgb[i] = a.on_rgb(rgb[i], self.last[i].get(a.name, {}), self._step_rng[i])
+        return rgb
+
+    def info(self, env) -> dict:
+        """``info["randomization"]``: per axis, per parameter, a batch [num_envs, ...] of sampled values."""
+        out: dict[str, dict] = {}
+        if not self.last or not self.last[0]:
+            return out
+        for axis in self.last[0]:
+            if axis == "adr":
+                continue
+            out[axis] = {}
+            for k in self.last[0][axis]:
+                vals = [self.last[i][axis][k] for i in range(len(self.last))]
+                try:
+                    out[axis][k] = np.asarray(vals)
+                except (ValueError, TypeError):
+                    out[axis][k] = np.asarray(vals, dtype=object)
+        return out
+
+    def spec(self) -> dict:
+        return {a.name: (a.spec() if a.enabled else "off") for a in self.axes}
+
+
+def to_jsonable(x: Any) -> Any:
+    """Sampled parameters -> plain JSON types (for params.json, demos and checkpoints)."""
+    if isinstance(x, dict):
+        return {k: to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def sequence(x: Any, n: int) -> Sequence:
+    return list(x) if isinstance(x, (list, tuple, np.ndarray)) else [x] * n

@@ -1,0 +1,116 @@
+"""Profiles: ``none``, ``light``, ``full`` (the training default) and custom YAML/JSON files, validated on load.
+
+A profile maps each axis to ``off`` or to parameter overrides of that axis's defaults (``full`` is the defaults).
+A file may start from a built-in profile with ``base: light`` and override any range:
+
+    base: full
+    lighting: {ambient: [0.2, 0.4], shadow_prob: 0.0}
+    dynamics: off
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any, Optional
+
+from .axes import AXES
+from .core import ProfileError, RandomizerSet
+
+LIGHT = {
+    "texture": dict(table_pattern={"choice": ["solid", "noise"]}, floor_pattern={"choice": ["solid"]},
+                    color=[0.3, 0.8], roughness=[0.6, 1.0], metallic=0.0, specular=[0.0, 0.3],
+                    robot_grey=[0.7, 0.9], robot_tint=[-0.02, 0.02]),
+    "lighting": dict(ambient=[0.25, 0.45], ambient_tint=[0.95, 1.05], directional_count={"choice": [1]},
+                     point_count={"choice": [0]}, spot_count={"choice": [0]}, elevation=[1.0, 1.5],
+                     temperature=[4500.0, 6500.0], directional_intensity=[0.6, 1.2], shadow_prob=0.0),
+    "camera": dict(offset_xyz=[-0.003, 0.003], offset_rpy=[-0.015, 0.015], fov_delta=[-0.017, 0.017],
+                   exposure={"loguniform": [0.9, 1.1]}, gamma=[0.95, 1.05], white_balance=[0.97, 1.03],
+                   noise_std=[0.0, 0.01], blur_sigma=0.0, jpeg_prob=0.0),
+    "object": dict(dice_size=[0.018, 0.022], mass={"loguniform": [0.004, 0.008]}, friction=[0.6, 1.0],
+                   inverted_prob=0.0, body_rgb=[0.8, 1.0], pip_rgb=[0.0, 0.15], distractors={"choice": [0, 1]}),
+    "dynamics": dict(stiffness_scale={"loguniform": [0.9, 1.1]}, damping_scale={"loguniform": [0.9, 1.1]},
+                     joint_friction=[0.0, 0.02], gripper_force_scale=[0.9, 1.1], action_noise_std=[0.0, 0.01],
+                     latency_prob=0.0),
+}
+PROFILES: dict[str, dict[str, Any]] = {
+    "none": {axis: "off" for axis in AXES},
+    "light": LIGHT,
+    "full": {axis: {} for axis in AXES},
+}
+
+
+def profile_names() -> list[str]:
+    return list(PROFILES)
+
+
+def _read_file(path: Path) -> dict:
+    if not path.is_file():
+        raise ProfileError(f"profile {path}: no such file; use none, light, full or a .yaml/.json file")
+    text = path.read_text()
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            import yaml
+
+            data = yaml.safe_load(text)
+    except Exception as e:  # noqa: BLE001 (any parse error is the user's file)
+        raise ProfileError(f"profile {path}: cannot parse ({str(e).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ProfileError(f"profile {path}: expected a mapping of axis -> settings")
+    return data
+
+
+def resolve(profile: str | dict) -> tuple[str, dict]:
+    """A profile name, file or dict -> (name, axis -> 'off' | overrides)."""
+    if isinstance(profile, dict):
+        data, name = copy.deepcopy(profile), "custom"
+    elif profile in PROFILES:
+        return profile, copy.deepcopy(PROFILES[profile])
+    else:
+        path = Path(profile)
+        if path.suffix.lower() not in (".yaml", ".yml", ".json"):
+            raise ProfileError(f"profile {profile!r}: unknown; use none, light, full or a .yaml/.json file")
+        data, name = _read_file(path), str(path)
+    base = data.pop("base", "full")
+    if base not in PROFILES:
+        raise ProfileError(f"{name}: base {base!r} is not a built-in profile ({', '.join(PROFILES)})")
+    out = copy.deepcopy(PROFILES[base])
+    for axis, settings in data.items():
+        if axis not in AXES:
+            raise ProfileError(f"{name}: unknown axis {axis!r}; known: {', '.join(AXES)}")
+        if settings in ("off", False, None):
+            out[axis] = "off"
+        elif settings in ("on", True):
+            out[axis] = out[axis] if isinstance(out[axis], dict) else {}
+        elif isinstance(settings, dict):
+            merged = dict(out[axis]) if isinstance(out[axis], dict) else {}
+            merged.update(settings)
+            out[axis] = merged
+        else:
+            raise ProfileError(f"{name}: {axis} must be 'off', 'on' or a mapping of parameters")
+    return name, out
+
+
+def parse_axes(axes: Optional[str | list[str]]) -> Optional[list[str]]:
+    if axes is None or axes == "" or axes == "all":
+        return None
+    names = [a.strip() for a in (axes.split(",") if isinstance(axes, str) else axes) if a.strip()]
+    for a in names:
+        if a not in AXES:
+            raise ProfileError(f"--axes: unknown axis {a!r}; known: {', '.join(AXES)}")
+    return names
+
+
+def load_profile(profile: str | dict = "full", axes: Optional[str | list[str]] = None) -> RandomizerSet:
+    """Build the randomizers of a profile; ``axes`` keeps only those axes on (the rest off)."""
+    name, settings = resolve(profile)
+    keep = parse_axes(axes)
+    set_ = RandomizerSet(profile_name=name)
+    for axis, cls in AXES.items():
+        s = settings.get(axis, "off")
+        on = s != "off" and (keep is None or axis in keep)
+        set_.axes.append(cls(s if isinstance(s, dict) else {}, enabled=on))
+    return set_
