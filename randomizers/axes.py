@@ -142,21 +142,34 @@ class LightingRandomizer(Randomizer):
 
     def on_load_lighting(self, env):
         # Pre-made, switched by colour at reset; shadows are allocated now so toggling them costs no rebuild.
-        before = set(map(id, _light_components(env)))
-        self._base = _light_components(env)  # the task's own lights: dimmed when these take over
+        # The task's own lights give way to these (the shader holds few directional lights).
+        for c in _light_components(env):
+            c.entity.scene.remove_entity(c.entity)
+        known = []  # keep the wrappers alive while comparing: pybind returns the same object for a live one
         self._lights = {k: [] for k in self.MAX}
         for kind, n in self.MAX.items():
             for _ in range(n):
                 if kind == "directional":
-                    env.scene.add_directional_light([0, 0, -1], [0, 0, 0], shadow=True, shadow_scale=1.0,
-                                                    shadow_map_size=512)
+                    env.scene.add_directional_light([0, 0, -1], [0, 0, 0], shadow=False)
                 elif kind == "point":
                     env.scene.add_point_light([0.4, 0, 1], [0, 0, 0], shadow=False)
                 else:
                     env.scene.add_spot_light([0.4, 0, 1], [0, 0, -1], 0.0, 1.0, [0, 0, 0], shadow=False)
-                new = [c for c in _light_components(env) if id(c) not in before]
-                before |= set(map(id, new))
+                new = [c for c in _light_components(env) if not any(c is k for k in known)]
+                known.extend(new)
                 self._lights[kind].append(new)  # one component per sub-scene
+        # A shadow-casting light costs its shadow pass every frame on lavapipe, even switched off, so the one
+        # that casts shadows is an entity added to the scene only in episodes that sample shadows.
+        self._shadow = []
+        for scene in env.scene.sub_scenes:
+            ent = sapien.Entity()
+            light = sapien.render.RenderDirectionalLightComponent()
+            light.shadow = True
+            light.shadow_map_size = 256
+            light.shadow_half_size = 0.6
+            light.shadow_near, light.shadow_far = -5.0, 5.0
+            ent.add_component(light)
+            self._shadow.append([ent, light, scene, False])
 
     def sample(self, rng):
         r = self.ranges
@@ -183,27 +196,43 @@ class LightingRandomizer(Randomizer):
     def apply(self, env, i, p):
         scene = env.scene.sub_scenes[i]
         scene.render_system.ambient_light = [p["ambient"] * t for t in p["ambient_tint"]]
-        for c in _scene_slice(self._base, env, i):
-            c.set_color([0, 0, 0])  # the randomized lights replace the task's default light
         for kind, handles in self._lights.items():
             for j, h in enumerate(handles):
                 comp = _component(h, i)
                 if j >= len(p[kind]):
                     comp.set_color([0, 0, 0])
-                    if kind == "directional":
-                        comp.disable_shadow()
+                    if kind == "directional" and j == 0:
+                        self._set_shadow_light(i, None)
                     continue
                 light = p[kind][j]
                 comp.set_color([c * light["intensity"] for c in light["color"]])
                 if kind == "directional":
                     comp.set_entity_pose(sapien.Pose(q=_dir_quat(light["direction"])))
-                    comp.enable_shadow() if (p["shadows"] and j == 0) else comp.disable_shadow()
+                    if j == 0:
+                        self._set_shadow_light(i, light if p["shadows"] else None)
+                        if p["shadows"]:
+                            comp.set_color([0, 0, 0])  # the shadow-casting twin shines instead
                 else:
                     target = np.array([0.5, 0.0, 0.0])
                     pos = np.array(light["position"])
                     comp.set_entity_pose(sapien.Pose(p=pos, q=_dir_quat(target - pos)))
                     if kind == "spot":
                         comp.set_outer_fov(light["fov"])
+
+
+    def _set_shadow_light(self, i: int, light) -> None:
+        slot = self._shadow[i] if len(self._shadow) > 1 else self._shadow[0]
+        ent, comp, scene, added = slot
+        if light is None:
+            if added:
+                scene.remove_entity(ent)
+                slot[3] = False
+            return
+        comp.set_color([c * light["intensity"] for c in light["color"]])
+        ent.set_pose(sapien.Pose(q=_dir_quat(light["direction"])))
+        if not added:
+            scene.add_entity(ent)
+            slot[3] = True
 
 
 def _light_components(env) -> list:
@@ -364,15 +393,14 @@ class ObjectRandomizer(Randomizer):
     def sample(self, rng):
         r = self.ranges
         body, pips = _rgb(rng, r["body_rgb"]), _rgb(rng, r["pip_rgb"])
-        if rng.random() < r["inverted_prob"].low:
-            body, pips = pips, body
+        inverted = bool(rng.random() < r["inverted_prob"].low)  # a dark dice with light pips
         n = int(r["distractors"].sample(rng))
         n = min(n, len(self._distractors))
         d = dict(
             mass=float(r["mass"].sample(rng)), friction=float(r["friction"].sample(rng)),
             spawn_xy=[float(r["spawn_x"].sample(rng)), float(r["spawn_y"].sample(rng))],
             yaw=float(r["yaw"].sample(rng)), face=int(rng.integers(6)),
-            body_rgb=body, pip_rgb=pips, distractors=n,
+            body_rgb=body, pip_rgb=pips, inverted=inverted, distractors=n,
             distractor_xy=[], distractor_rgb=[],
         )
         for _ in range(n):
@@ -399,7 +427,8 @@ class ObjectRandomizer(Randomizer):
                            q=face_quat(p["yaw"], p["face"]))
         _set_pose(env.dice, i, pose)
         env.dice_start_z[i] = env.table_height + half
-        tex = _texture(dice_atlas(p["body_rgb"], p["pip_rgb"]))
+        body, pips = (p["pip_rgb"], p["body_rgb"]) if p["inverted"] else (p["body_rgb"], p["pip_rgb"])
+        tex = _texture(dice_atlas(body, pips))
         for m in _scene_slice(self._dice_mats, env, i):
             m.set_base_color_texture(tex)
         for k, actor in enumerate(self._distractors):

@@ -32,9 +32,6 @@ class Range:
 
     DISTS = ("uniform", "loguniform", "normal", "choice", "fixed")
 
-    def __post_init__(self):
-        self.validate("range")
-
     def validate(self, key: str) -> None:
         if self.dist not in self.DISTS:
             raise ProfileError(f"{key}: unknown distribution {self.dist!r}; use one of {', '.join(self.DISTS)}")

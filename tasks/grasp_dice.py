@@ -91,11 +91,15 @@ class GraspDiceEnv(BaseEnv):
         self.waypoint_mode = kwargs.get("control_mode") == WAYPOINT_MODE
         # Per-env dice edge (m); the object randomizer changes it, applied at the next reconfiguration.
         self.dice_sizes = np.full(kwargs.get("num_envs", 1), dice_size, dtype=np.float32)
-        # Domain randomization (s2r.randomizers): a profile name / dict, or a RandomizerSet; None = off.
+        # Domain randomization (s2r.randomizers): a profile name or file, {"profile": P, "axes": "a,b"}, a profile
+        # mapping, or a RandomizerSet; None = off.
         if isinstance(randomization, (str, dict)):
             from s2r.randomizers import load_profile
 
-            randomization = load_profile(randomization)
+            if isinstance(randomization, dict) and "profile" in randomization:
+                randomization = load_profile(randomization["profile"], axes=randomization.get("axes"))
+            else:
+                randomization = load_profile(randomization)
         self.randomizer = randomization
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 

@@ -122,14 +122,14 @@ class KinovaGen3(BaseAgent):
         )
         arm_pd_ee_target_delta_pose = deepcopy(arm_pd_ee_delta_pose)
         arm_pd_ee_target_delta_pose.use_target = True
-        # Waypoint: a large delta, its joint target interpolated over the (long) control period.
+        # Waypoint: a large delta solved by IK once, the joint PD drives there within the (long) control period
+        # (time constant damping / stiffness = 0.1 s, so a 0.5 s waypoint settles).
         arm_pd_ee_waypoint = PDEEPoseControllerConfig(
             self.arm_joint_names,
             pos_lower=-self.waypoint_pos_bound,
             pos_upper=self.waypoint_pos_bound,
             rot_lower=-self.waypoint_rot_bound,
             rot_upper=self.waypoint_rot_bound,
-            interpolate=True,
             **ee,
         )
         gripper = PDJointPosMimicControllerConfig(

@@ -35,8 +35,8 @@ class EnvConfig:
 
 
 def make_env(cfg: EnvConfig, render_mode: Optional[str] = None, **overrides) -> gym.Env:
-    """One GraspDice-v1 env as ``cfg`` says, its randomizer attached."""
-    from s2r.randomizers import attach, load_profile
+    """One GraspDice-v1 env as ``cfg`` says, with its randomizers."""
+    from s2r.randomizers import load_profile
 
     kwargs = dict(
         obs_mode=cfg.obs_mode,
@@ -51,9 +51,11 @@ def make_env(cfg: EnvConfig, render_mode: Optional[str] = None, **overrides) -> 
     )
     if cfg.control_mode == "pd_ee_waypoint":
         kwargs["waypoint_time"] = cfg.waypoint_time
+    load_profile(cfg.profile, axes=cfg.axes)  # validate here: a bad profile is the caller's error, not the env's
+    # plain data, so ManiSkill's RecordEpisode can store it and gym.make(**env_kwargs) rebuilds the same env
+    kwargs["randomization"] = dict(profile=cfg.profile, axes=cfg.axes)
     kwargs.update(overrides)
-    profile = load_profile(cfg.profile, axes=cfg.axes)
-    return attach(lambda **kw: gym.make(cfg.env_id, **kw), profile, **kwargs)
+    return gym.make(cfg.env_id, **kwargs)
 
 
 def config_dict(cfg) -> dict:

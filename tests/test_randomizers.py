@@ -1,0 +1,253 @@
+"""Domain randomization on the real simulator: each axis changes what it should and nothing else."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import sapien
+import torch
+
+import s2r  # noqa: F401
+from s2r.randomizers import ADR, AXES, ProfileError, Range, load_profile
+from s2r.tasks import DiceExpert
+
+from conftest import run_cli
+
+
+def make(profile="full", axes=None, **kw):
+    kw.setdefault("obs_mode", "rgb")
+    return gym.make("GraspDice-v1", randomization=dict(profile=profile, axes=axes), **kw)
+
+
+def sim_state(env):
+    u = env.unwrapped
+    shape = u.dice._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent).collision_shapes[0]
+    return dict(
+        dice_pose=u.dice.pose.raw_pose.clone(),
+        qpos=u.agent.robot.get_qpos().clone(),
+        dice_half=np.asarray(shape.half_size).copy(),
+        cam_local=np.r_[u.hand_camera.camera._render_cameras[0].local_pose.p, u.hand_camera.camera._render_cameras[0].local_pose.q],
+        fovy=u.hand_camera.camera._render_cameras[0].fovy,
+        ambient=np.asarray(u.scene.sub_scenes[0].render_system.ambient_light).copy(),
+    )
+
+
+# ------------------------------------------------------------------------------------------------- ranges
+def test_range_parsing_and_validation():
+    assert Range.parse([1, 2], "k").dist == "uniform"
+    assert Range.parse({"loguniform": [0.1, 1]}, "k").dist == "loguniform"
+    r = Range.parse({"normal": [0, 1], "clip": [-0.5, 0.5]}, "k")
+    x = r.sample(np.random.default_rng(0), 1000)
+    assert x.min() >= -0.5 and x.max() <= 0.5
+    assert Range.parse({"choice": ["a", "b"]}, "k").sample(np.random.default_rng(0)) in ("a", "b")
+    with pytest.raises(ProfileError, match=r"lighting.ambient: min 0.5 > max 0.1"):
+        Range.parse([0.5, 0.1], "lighting.ambient")
+    with pytest.raises(ProfileError, match="negative std"):
+        Range.parse({"normal": [0, -1]}, "camera.gamma")
+    with pytest.raises(ProfileError, match="loguniform needs min > 0"):
+        Range.parse({"loguniform": [0, 1]}, "object.mass")
+
+
+def test_profile_files_are_validated(tmp_path):
+    good = tmp_path / "p.yaml"
+    good.write_text("base: light\nlighting: {ambient: [0.2, 0.3]}\ndynamics: off\n")
+    rs = load_profile(str(good))
+    assert rs.get("lighting").ranges["ambient"].bounds == (0.2, 0.3)
+    assert not rs.get("dynamics").enabled
+    cases = {
+        "unknown_axis.yaml": ("weather: {rain: 1}\n", "unknown axis 'weather'"),
+        "unknown_key.yaml": ("lighting: {lamps: 3}\n", "lighting.lamps: unknown parameter"),
+        "min_max.json": (json.dumps({"camera": {"gamma": [1.5, 0.5]}}), "camera.gamma: min 1.5 > max 0.5"),
+        "negative.yaml": ("camera: {noise_std: {normal: [0.01, -0.1]}}\n", "camera.noise_std: negative std"),
+        "broken.yaml": ("lighting: [unclosed\n", "cannot parse"),
+    }
+    for name, (text, match) in cases.items():
+        p = tmp_path / name
+        p.write_text(text)
+        with pytest.raises(ProfileError, match=match):
+            load_profile(str(p))
+    with pytest.raises(ProfileError, match="unknown axis 'weather'"):
+        load_profile("full", axes="texture,weather")
+    with pytest.raises(ProfileError, match="no such file"):
+        load_profile(str(tmp_path / "missing.yaml"))
+
+
+def test_ranges_hold_over_many_samples():
+    env = make(obs_mode="state")
+    rs = env.unwrapped.randomizer
+    rng = np.random.default_rng(0)
+    for axis in rs.active():
+        for _ in range(200):
+            sample = axis.sample(rng)
+            for key, r in axis.ranges.items():
+                if not isinstance(r, Range) or r.dist not in ("uniform", "loguniform") or key not in sample:
+                    continue
+                v = np.asarray(sample[key], dtype=float)
+                if key == "jpeg_quality":
+                    v = v[v > 0]  # 0 means this frame is not JPEG-compressed
+                assert (v >= r.low - 1e-9).all() and (v <= r.high + 1e-9).all(), f"{axis.name}.{key}={v}"
+    env.close()
+
+
+# ------------------------------------------------------------------------------------------------- axes
+@pytest.fixture(scope="module")
+def baseline():
+    env = make("none")
+    states = []
+    for seed in (0, 1, 2):
+        obs, _ = env.reset(seed=seed)
+        states.append((sim_state(env), obs["sensor_data"]["hand_camera"]["rgb"].clone()))
+    env.close()
+    return states
+
+
+def test_none_profile_renders_like_no_randomization(baseline):
+    env = gym.make("GraspDice-v1", obs_mode="rgb")
+    for seed, (_, rgb) in zip((0, 1, 2), baseline):
+        obs, _ = env.reset(seed=seed)
+        assert torch.equal(obs["sensor_data"]["hand_camera"]["rgb"], rgb)
+    env.close()
+
+
+def test_lighting_alone_changes_only_the_lights(baseline):
+    env = make("full", "lighting")
+    for seed, (base, rgb) in zip((0, 1, 2), baseline):
+        obs, info = env.reset(seed=seed)
+        s = sim_state(env)
+        assert torch.allclose(s["dice_pose"], base["dice_pose"]) and torch.allclose(s["qpos"], base["qpos"])
+        assert np.allclose(s["dice_half"], base["dice_half"]) and np.allclose(s["cam_local"], base["cam_local"])
+        assert s["fovy"] == pytest.approx(base["fovy"])
+        assert not np.allclose(s["ambient"], base["ambient"])
+        assert not torch.equal(obs["sensor_data"]["hand_camera"]["rgb"], rgb)
+        assert set(info["randomization"]) == {"lighting"}
+    env.close()
+
+
+def test_object_alone_changes_dice_within_range_read_back(baseline):
+    env = make("full", "object", obs_mode="state")
+    r = env.unwrapped.randomizer.get("object").ranges
+    sizes, masses = [], []
+    for seed in range(6):
+        env.reset(seed=seed, options=dict(reconfigure=True))
+        u = env.unwrapped
+        body = u.dice._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+        half = np.asarray(body.collision_shapes[0].half_size)
+        sizes.append(2 * half[0])
+        masses.append(body.mass)
+        assert r["dice_size"].low <= 2 * half[0] <= r["dice_size"].high
+        assert r["mass"].low <= body.mass <= r["mass"].high
+        mat = body.collision_shapes[0].physical_material
+        assert r["friction"].low <= mat.static_friction <= r["friction"].high
+        s = sim_state(env)
+        assert np.allclose(s["cam_local"], baseline[0][0]["cam_local"]) and np.allclose(s["ambient"], baseline[0][0]["ambient"])
+    assert np.ptp(sizes) > 1e-3 and np.ptp(masses) > 1e-4
+    env.close()
+
+
+def test_camera_alone_moves_the_camera_within_range(baseline):
+    env = make("full", "camera")
+    r = env.unwrapped.randomizer.get("camera").ranges
+    base = baseline[0][0]
+    base_pose = sapien.Pose(base["cam_local"][:3], base["cam_local"][3:])
+    moved = []
+    for seed in (0, 1, 2):
+        env.reset(seed=seed)
+        s = sim_state(env)
+        local = sapien.Pose(s["cam_local"][:3], s["cam_local"][3:])
+        off = local * base_pose.inv()  # the offset composed in the mount frame
+        assert np.all(np.abs(off.p) <= r["offset_xyz"].high + 1e-6)
+        angle = 2 * np.arccos(min(1.0, abs(off.q[0])))
+        assert angle <= np.sqrt(3) * r["offset_rpy"].high + 1e-4
+        assert abs(s["fovy"] - base["fovy"]) <= r["fov_delta"].high + 1e-6
+        assert torch.allclose(s["dice_pose"], baseline[seed][0]["dice_pose"])
+        moved.append(np.linalg.norm(off.p))
+    assert max(moved) > 1e-4
+    env.close()
+
+
+def test_same_seed_same_samples_and_pixels():
+    a, b = make("full"), make("full")
+    for seed in (3, 4):
+        oa, ia = a.reset(seed=seed, options=dict(reconfigure=True))
+        ob, ib = b.reset(seed=seed, options=dict(reconfigure=True))
+        assert torch.equal(oa["sensor_data"]["hand_camera"]["rgb"], ob["sensor_data"]["hand_camera"]["rgb"])
+        assert json.dumps(ia["randomization"], default=str) == json.dumps(ib["randomization"], default=str)
+        act = np.full(a.action_space.shape, 0.1, np.float32)
+        sa, sb = a.step(act)[0], b.step(act)[0]  # the first rollout step too
+        assert torch.equal(sa["sensor_data"]["hand_camera"]["rgb"], sb["sensor_data"]["hand_camera"]["rgb"])
+    a.close()
+    b.close()
+
+
+def test_expert_under_full_profile():
+    env = make("full", obs_mode="state", control_mode="pd_ee_waypoint", max_episode_steps=10)
+    expert = DiceExpert(env)
+    wins, n = 0, 30
+    for seed in range(n):
+        env.reset(seed=seed)
+        for _ in range(10):
+            _, _, term, trunc, info = env.step(expert.act())
+            if bool(term or trunc):
+                break
+        wins += bool(info["success"][0])
+    env.close()
+    assert wins / n >= 0.9, f"{wins}/{n}"
+
+
+# ------------------------------------------------------------------------------------------------- ADR
+def test_adr_widens_and_narrows_and_saves():
+    rs = load_profile("full")
+    adr = ADR(rs, params=["lighting.ambient", "dynamics.latency_prob"])
+    amb = rs.get("lighting").ranges["ambient"]
+    assert amb.low == amb.high == pytest.approx(0.3)  # starts at the nominal value
+    for _ in range(adr.cfg.buffer):
+        adr.report({"param": "lighting.ambient", "side": "high"}, 1.0)
+    assert amb.high == pytest.approx(0.3 + 0.1 * 0.4) and amb.low == pytest.approx(0.3)
+    for _ in range(adr.cfg.buffer):
+        adr.report({"param": "lighting.ambient", "side": "high"}, 0.0)
+    assert amb.high == pytest.approx(0.3)
+    state = adr.state_dict()
+    adr2 = ADR(load_profile("full"), params=["lighting.ambient", "dynamics.latency_prob"])
+    state["current"]["lighting.ambient"] = [0.2, 0.45]
+    adr2.load_state_dict(state)
+    assert adr2.randomizers.get("lighting").ranges["ambient"].bounds == (0.2, 0.45)
+    # boundary episodes pin the parameter to the current end
+    rng = np.random.default_rng(0)
+    pinned = 0
+    for _ in range(50):
+        b = adr2.begin_episode(rng)
+        p = adr2.override("lighting", {"ambient": 0.33}, rng)
+        if b and b["param"] == "lighting.ambient":
+            pinned += 1
+            assert p["ambient"] in (0.2, 0.45)
+    assert pinned > 0
+
+
+# ------------------------------------------------------------------------------------------------- CLI
+def test_preview_cli_writes_grid_tiles_params_and_is_deterministic(tmp_path):
+    for d in ("a", "b"):
+        r = run_cli("preview", "--out", str(tmp_path / d), "--num", "3", "--size", "64", "--seed", "5", "--no-sheet")
+        assert r.returncode == 0, r.stderr[-2000:]
+    for k in range(3):
+        a = (tmp_path / "a" / "tiles" / f"{k:03d}.png").read_bytes()
+        assert a == (tmp_path / "b" / "tiles" / f"{k:03d}.png").read_bytes()
+    params = json.loads((tmp_path / "a" / "params.json").read_text())
+    assert [t["seed"] for t in params["tiles"]] == [5, 6, 7]
+    assert set(params["tiles"][0]["params"]) == set(AXES)
+    import cv2
+
+    grid = cv2.imread(str(tmp_path / "a" / "preview.png"))
+    assert grid.shape[0] > 64 and grid.shape[1] > 2 * 64
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--axes", "texture,weather"], "unknown axis 'weather'"),
+    (["--profile", "nosuch"], "unknown; use none, light, full"),
+])
+def test_preview_cli_refuses_bad_input_in_one_line(tmp_path, args, match):
+    r = run_cli("preview", "--out", str(tmp_path / "x"), "--num", "1", *args)
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
+    assert len(lines) == 1 and match in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
