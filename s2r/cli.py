@@ -13,45 +13,26 @@ from typing import Callable
 os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
 
 
-def _commands() -> dict[str, tuple[type, Callable]]:
-    """name -> (config dataclass, runner); imported lazily so `s2r replay` needs no simulator."""
-    from s2r.demos import DemosConfig
-    from s2r.preview import PreviewConfig
+# name -> (module with run(cfg), its config dataclass); imported on use, so `s2r replay` needs no simulator
+COMMANDS = {
+    "preview": ("s2r.preview", "PreviewConfig"),
+    "demos": ("s2r.demos", "DemosConfig"),
+    "train": ("s2r.train.ppo", "TrainConfig"),
+    "eval": ("s2r.train.evaluate", "EvalConfig"),
+    "export": ("s2r.export", "ExportConfig"),
+    "record": ("s2r.record", "RecordConfig"),
+    "replay": ("s2r.deploy.replay", "ReplayConfig"),
+}
 
-    def lazy(module: str) -> Callable:
-        def call(cfg):
-            import importlib
 
-            return importlib.import_module(module).run(cfg)
+def _load(name: str) -> tuple[type, Callable]:
+    import importlib
 
-        return call
-
-    cmds: dict[str, tuple[type, Callable]] = {
-        "preview": (PreviewConfig, lazy("s2r.preview")),
-        "demos": (DemosConfig, lazy("s2r.demos")),
-    }
-    try:
-        from s2r.train.config import EvalConfig, TrainConfig
-
-        cmds["train"] = (TrainConfig, lazy("s2r.train.ppo"))
-        cmds["eval"] = (EvalConfig, lazy("s2r.train.evaluate"))
-    except ImportError:
-        pass
-    try:
-        from s2r.export import ExportConfig
-
-        cmds["export"] = (ExportConfig, lazy("s2r.export"))
-    except ImportError:
-        pass
-    try:
-        from s2r.deploy.record import RecordConfig
-        from s2r.deploy.replay import ReplayConfig
-
-        cmds["record"] = (RecordConfig, lazy("s2r.deploy.record"))
-        cmds["replay"] = (ReplayConfig, lazy("s2r.deploy.replay"))
-    except ImportError:
-        pass
-    return cmds
+    module = importlib.import_module(COMMANDS[name][0])
+    cls = getattr(module, COMMANDS[name][1], None)
+    if cls is None:  # configs that live beside the trainer
+        cls = getattr(importlib.import_module("s2r.train.config"), COMMANDS[name][1])
+    return cls, module.run
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from s2r.errors import UserError
 
     argv = sys.argv[1:] if argv is None else argv
-    cmds = _commands()
+    cmds = COMMANDS
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in cmds:
         names = " | ".join(cmds)
         if argv and argv[0] not in ("-h", "--help"):
@@ -69,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"usage: s2r {{{names}}} [--help | flags]\n\n{__doc__}")
         return 0
     name = argv[0]
-    cls, runner = cmds[name]
+    cls, runner = _load(name)
     cfg = tyro.cli(cls, args=argv[1:], prog=f"s2r {name}")
     try:
         result = runner(cfg)

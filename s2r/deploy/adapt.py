@@ -1,0 +1,70 @@
+"""Real camera frames -> the policy camera's view: crop to its field of view and square aspect, fix the colour
+order, resize to its resolution. What follows (normalization) is the bundle's own preprocessing module."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from .decode import Decoded
+
+
+@dataclass
+class CropPlan:
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    reduce: int
+    note: str
+
+    def as_dict(self) -> dict:
+        return dict(box=[round(self.x0, 1), round(self.y0, 1), round(self.x1, 1), round(self.y1, 1)],
+                    jpeg_reduce=self.reduce, note=self.note)
+
+
+def plan_crop(width: int, height: int, image_meta: dict, intrinsics: Optional[dict]) -> CropPlan:
+    """The rectangle of the real frame that the policy's camera would see."""
+    size = image_meta["height"]
+    if intrinsics and intrinsics["fx"] > 0 and intrinsics["fy"] > 0:
+        sx = width / intrinsics["width"] if intrinsics.get("width") else 1.0
+        sy = height / intrinsics["height"] if intrinsics.get("height") else 1.0
+        fx, fy = intrinsics["fx"] * sx, intrinsics["fy"] * sy
+        cx, cy = intrinsics["cx"] * sx, intrinsics["cy"] * sy
+        hw, hh = fx * np.tan(image_meta["fov_x_rad"] / 2), fy * np.tan(image_meta["fov_y_rad"] / 2)
+        note = "CameraInfo: cropped to the policy's field of view"
+        k = min(1.0, cx / hw, (width - cx) / hw, cy / hh, (height - cy) / hh)
+        if k < 0.999:
+            hw, hh = hw * k, hh * k
+            note = f"CameraInfo: the camera sees only {k:.0%} of the policy's field of view; cropped what it has"
+    else:
+        cx, cy = width / 2, height / 2
+        hw = hh = min(width, height) / 2
+        note = "no CameraInfo: centre square crop (field of view unknown)"
+    crop = 2 * min(hw, hh)
+    reduce = 1
+    for r in (8, 4, 2):
+        if crop / r >= 1.5 * size:
+            reduce = r
+            break
+    return CropPlan(cx - hw, cy - hh, cx + hw, cy + hh, reduce, note)
+
+
+def adapt(frame: Decoded, plan: CropPlan, size: int) -> np.ndarray:
+    """uint8 RGB [size, size, 3] for the policy (mono frames are repeated over the three channels)."""
+    img = frame.image
+    s = frame.scale
+    x0, y0 = int(round(plan.x0 * s)), int(round(plan.y0 * s))
+    x1, y1 = int(round(plan.x1 * s)), int(round(plan.y1 * s))
+    h, w = img.shape[:2]
+    x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, max(x1, x0 + 1)), min(h, max(y1, y0 + 1))
+    crop = img[y0:y1, x0:x1]
+    out = cv2.resize(crop, (size, size), interpolation=cv2.INTER_AREA)
+    if out.ndim == 2:
+        out = out[..., None]
+    if out.shape[2] == 1:
+        out = np.repeat(out, 3, axis=2)
+    return np.ascontiguousarray(out)

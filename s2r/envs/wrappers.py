@@ -1,0 +1,102 @@
+"""What the learner sees of GraspDice-v1: a flat dict of numpy arrays, the same on every backend.
+
+    rgb     uint8 [H, W, 3]      the wrist camera (what a robot logs)
+    depth   uint16 [H, W, 1]     depth in mm (only with rgbd)
+    state   float32 [16]         proprioception a real Gen3 reports (STATE_LAYOUT)
+    priv    float32 [13]         privileged state for the asymmetric critic (never the actor's input)
+    expert  float32 [7]          the scripted expert's action here (BC labels, teacher interventions)
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+JOINTS = [f"joint_{i}" for i in range(1, 8)] + ["left_finger_joint", "right_finger_joint"]
+STATE_LAYOUT = [f"qpos.{j}" for j in JOINTS] + [f"tcp_pose.{k}" for k in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+PRIV_LAYOUT = [f"dice_pose.{k}" for k in ("x", "y", "z", "qw", "qx", "qy", "qz")] + [
+    "tcp_to_dice.x", "tcp_to_dice.y", "tcp_to_dice.z", "dice_size", "is_grasped", "gripper_opening"]
+ACTION_LAYOUT = ["ee.dx", "ee.dy", "ee.dz", "ee.drx", "ee.dry", "ee.drz", "gripper"]
+INFO_KEYS = ("success", "is_grasped", "dice_visible", "grasp_air")
+
+
+class TrainObs(gym.Wrapper):
+    """GraspDice-v1 (rgb/rgbd obs, one CPU env) -> the flat observation above; scalar infos only."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        from s2r.tasks import DiceExpert
+
+        self.expert = DiceExpert(env)
+        u = env.unwrapped
+        cam = u.hand_camera.config
+        self.use_depth = "depth" in u.obs_mode
+        spaces = dict(
+            rgb=gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
+            state=gym.spaces.Box(-np.inf, np.inf, (len(STATE_LAYOUT),), np.float32),
+            priv=gym.spaces.Box(-np.inf, np.inf, (len(PRIV_LAYOUT),), np.float32),
+            expert=gym.spaces.Box(-1, 1, (len(ACTION_LAYOUT),), np.float32),
+        )
+        if self.use_depth:
+            spaces["depth"] = gym.spaces.Box(0, 65535, (cam.height, cam.width, 1), np.uint16)
+        self.observation_space = gym.spaces.Dict(spaces)
+        a = env.action_space
+        self.action_space = gym.spaces.Box(a.low.reshape(-1)[-7:], a.high.reshape(-1)[-7:], dtype=np.float32)
+
+    def _obs(self, obs: dict, info: dict) -> dict:
+        cam = obs["sensor_data"]["hand_camera"]
+        out = dict(
+            rgb=cam["rgb"][0].cpu().numpy(),
+            state=torch.cat([obs["agent"]["qpos"][0], obs["extra"]["tcp_pose"][0]]).cpu().numpy().astype(np.float32),
+            priv=info["privileged_state"][0].cpu().numpy().astype(np.float32),
+            expert=self.expert.act()[0].cpu().numpy().astype(np.float32),
+        )
+        if self.use_depth:
+            out["depth"] = cam["depth"][0].cpu().numpy().astype(np.uint16)
+        return out
+
+    def _info(self, info: dict) -> dict:
+        out = {k: bool(info[k][0]) for k in INFO_KEYS if k in info}
+        rs = self.env.unwrapped.randomizer
+        if rs is not None and rs.last and "adr" in rs.last[0]:
+            out["adr_param"] = rs.last[0]["adr"]["param"]
+            out["adr_side"] = rs.last[0]["adr"]["side"]
+        return out
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._obs(obs, info), self._info(info)
+
+    def step(self, action):
+        obs, reward, term, trunc, info = self.env.step(np.asarray(action, np.float32)[None])
+        return (self._obs(obs, info), float(reward[0]), bool(term[0]), bool(trunc[0]), self._info(info))
+
+    # called by the learner through AsyncVectorEnv.call()
+    def env_info(self) -> dict:
+        """What an exported policy's metadata needs from the simulator."""
+        u = self.env.unwrapped
+        arm = u.agent.controller.controllers["arm"].config
+        rc = u.hand_camera.camera._render_cameras[0]
+        return dict(control_freq=float(u.control_freq), sim_freq=float(u.sim_freq), fovy=float(rc.fovy),
+                    pos_bound=float(np.max(arm.pos_upper)), rot_bound=float(np.max(np.abs(arm.rot_lower))),
+                    control_mode=u.agent.control_mode)
+
+    def set_adr_state(self, state: dict) -> bool:
+        rs = self.env.unwrapped.randomizer
+        if rs is None or rs.adr is None:
+            return False
+        rs.adr.load_state_dict(state)
+        return True
+
+    def enable_adr(self, params, cfg_dict: dict, state: dict | None = None) -> bool:
+        from s2r.randomizers import ADR
+        from s2r.randomizers.adr import ADRConfig
+
+        rs = self.env.unwrapped.randomizer
+        if rs is None:
+            return False
+        rs.adr = ADR(rs, params=params, cfg=ADRConfig(**cfg_dict))
+        if state:
+            rs.adr.load_state_dict(state)
+        return True

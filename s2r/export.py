@@ -1,0 +1,280 @@
+"""``s2r export``: a checkpoint -> a self-contained bundle a robot's computer runs with torch alone.
+
+    BUNDLE/policy.pt           TorchScript: forward(image uint8 [B,H,W,C], state [B,S]) -> action [B,A]
+                               (controller units), plus normalized(), features(), feature_maps(), value(), sample()
+    BUNDLE/policy.json         what the policy expects and emits (schema s2r.policy/1, docs/policy_json.md)
+    BUNDLE/sim_reference.npz   statistics of simulated frames under the training randomization, for the gap
+    BUNDLE/policy.onnx         with --format onnx (forward only), checked with onnxruntime when installed
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+import s2r
+from s2r.deploy.bundle import SCHEMA, sha256
+from s2r.io import write_bytes, write_json
+from s2r.models import ActorCritic
+
+
+@dataclass
+class ExportConfig:
+    """Export a training checkpoint as a deployable bundle."""
+
+    checkpoint: Path
+    out: Path
+    """bundle folder"""
+    format: Literal["torchscript", "onnx"] = "torchscript"
+    """onnx: also write policy.onnx (TorchScript is always written)"""
+    reference_episodes: int = 32
+    """simulated episodes (policy acting, training randomization) behind sim_reference.npz"""
+    reference_seed: int = 2_000_000
+    num_envs: int = 2
+
+
+class DeployPolicy(nn.Module):
+    """The training modules themselves (preprocess, encoder, actor, critic), with the controller's scaling."""
+
+    def __init__(self, agent: ActorCritic, pos_scale: float, rot_scale: float, priv_mean: torch.Tensor):
+        super().__init__()
+        self.preprocess = agent.preprocess
+        self.encoder = agent.encoder
+        self.actor = agent.actor
+        self.critic = agent.critic
+        self.asymmetric_critic = agent.asymmetric_critic
+        self.register_buffer("log_std", agent.log_std.detach().clone())
+        # normalized action -> controller units: position (m), rotation (rad, ManiSkill's sign), gripper as is
+        self.register_buffer("scale", torch.tensor([pos_scale] * 3 + [rot_scale] * 3 + [1.0]))
+        self.register_buffer("priv_mean", priv_mean.float().clone())
+
+    @torch.jit.export
+    def feature_maps(self, image: torch.Tensor) -> torch.Tensor:
+        return self.encoder.feature_maps(self.preprocess(image))
+
+    @torch.jit.export
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        """The encoder embedding the gap metrics compare (the pooled feature_maps)."""
+        return self.encoder.pool(self.feature_maps(image))
+
+    @torch.jit.export
+    def head(self, maps: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Normalized mean action from feature maps (lets a tool take gradients at the maps: CAMs)."""
+        return self.actor(torch.cat([self.encoder.pool(maps), state], dim=1))
+
+    @torch.jit.export
+    def normalized(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Deterministic action in [-1, 1] per dimension (what the simulator's controller takes)."""
+        return self.head(self.feature_maps(image), state).clamp(-1.0, 1.0)
+
+    def to_controller(self, a: torch.Tensor) -> torch.Tensor:
+        rot = a[:, 3:6]
+        n = torch.linalg.vector_norm(rot, dim=1, keepdim=True).clamp(min=1.0)  # the controller clips it by norm
+        return torch.cat([a[:, :3], rot / n, a[:, 6:]], dim=1) * self.scale
+
+    def forward(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Deterministic action in controller units: [dx, dy, dz (m), drx, dry, drz (rad), gripper (-1..1)]."""
+        return self.to_controller(self.normalized(image, state))
+
+    @torch.jit.export
+    def sample(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        mean = self.head(self.feature_maps(image), state)
+        return self.to_controller((mean + torch.randn_like(mean) * self.log_std.exp()).clamp(-1.0, 1.0))
+
+    @torch.jit.export
+    def value_from_maps(self, maps: torch.Tensor, state: torch.Tensor, priv: torch.Tensor) -> torch.Tensor:
+        feat = self.encoder.pool(maps)
+        if self.asymmetric_critic:
+            return self.critic(torch.cat([feat, state, priv], dim=1)).squeeze(-1)
+        return self.critic(torch.cat([feat, state], dim=1)).squeeze(-1)
+
+    @torch.jit.export
+    def value(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The critic's value; privileged inputs (unknown on a robot) are set to their simulated mean."""
+        priv = self.priv_mean.unsqueeze(0).expand(image.shape[0], -1)
+        return self.value_from_maps(self.feature_maps(image), state, priv)
+
+
+def load_agent(ckpt: dict) -> tuple[ActorCritic, dict]:
+    from s2r.train.config import TrainConfig
+    from s2r.train.ppo import build_agent
+
+    cfg_d = dict(ckpt["config"])
+    cfg = TrainConfig(**{k: v for k, v in cfg_d.items() if k in TrainConfig.__dataclass_fields__})
+    shapes = ckpt["obs_space"]
+
+    class _Box:
+        def __init__(self, shape):
+            self.shape = tuple(shape)
+
+    agent = build_agent(cfg, {k: _Box(v) for k, v in shapes.items()})
+    agent.load_state_dict(ckpt["model"])
+    agent.eval()
+    return agent, cfg_d
+
+
+def policy_meta(cfg: dict, ckpt: dict, agent: ActorCritic, env_info: dict) -> dict:
+    from s2r.envs.wrappers import ACTION_LAYOUT, STATE_LAYOUT
+
+    size = cfg["image_size"]
+    fovy = env_info["fovy"]
+    focal = size / 2 / np.tan(fovy / 2)
+    channels = 4 if cfg["use_depth"] else 3
+    return {
+        "schema": SCHEMA,
+        "s2r_version": s2r.__version__,
+        "task": "GraspDice-v1",
+        "robot": "kinova_gen3",
+        "controller": cfg["control_mode"],
+        "control_freq_hz": env_info["control_freq"],
+        "decision_period_s": 1.0 / env_info["control_freq"],
+        "max_episode_steps": cfg["max_episode_steps"],
+        "observation": {
+            "image": {
+                "camera": "hand_camera",
+                "frame": "camera_color_frame (Kinova vision module colour sensor; optical: x right, y down, z forward)",
+                "height": size, "width": size, "channels": channels, "dtype": "uint8",
+                "color_order": "RGB" + ("D" if channels == 4 else ""),
+                "fov_y_rad": fovy, "fov_x_rad": fovy,
+                "intrinsics": {"fx": focal, "fy": focal, "cx": size / 2, "cy": size / 2},
+                "crop": "centre crop to this field of view and a square aspect, then resize (s2r.deploy.adapt)",
+                "depth_units": "mm (uint16 as 4th channel)" if channels == 4 else None,
+            },
+            "state": {"dim": len(STATE_LAYOUT), "layout": STATE_LAYOUT,
+                      "units": "rad for revolute joints, m for fingers and positions, quaternion wxyz; "
+                               "tcp_pose in the robot base frame"},
+        },
+        "action": {
+            "dim": len(ACTION_LAYOUT), "layout": ACTION_LAYOUT,
+            "units": ["m", "m", "m", "rad", "rad", "rad", "command"],
+            "bounds": {"low": (-agent_scale(env_info)).tolist(), "high": agent_scale(env_info).tolist()},
+            "scale_from_normalized": agent_scale(env_info).tolist(),
+            "meaning": "end-effector (tcp) delta in the base frame: translation, then XYZ-Euler rotation "
+                       "(ManiSkill's root-aligned body rotation; its sign convention), applied as one waypoint "
+                       f"tracked for {1.0 / env_info['control_freq']:.2f} s; gripper -1 closes, +1 opens "
+                       "(target opening = (g + 1) / 2 * 85 mm)",
+        },
+        "randomization_profile": cfg["profile"],
+        "training": {"global_step": ckpt["global_step"], "update": ckpt["update"],
+                     "eval_success_rate": ckpt.get("eval_success_rate"), "best_eval_success_rate": ckpt.get("best"),
+                     "reward_mode": cfg["reward_mode"], "seed": cfg["seed"]},
+        "methods": {"forward": "action (controller units)", "normalized": "action in [-1, 1]",
+                    "features": "encoder embedding [B, F]", "feature_maps": "[B, F, h, w]",
+                    "value": "critic value (privileged inputs at their sim mean)", "sample": "stochastic action"},
+        "files": {"policy.pt": "TorchScript", "sim_reference.npz": "simulated-frame statistics for s2r replay"},
+    }
+
+
+def agent_scale(env_info: dict) -> np.ndarray:
+    return np.array([env_info["pos_bound"]] * 3 + [env_info["rot_bound"]] * 3 + [1.0], np.float32)
+
+
+def sim_reference(agent: ActorCritic, cfg: dict, episodes: int, seed: int, num_envs: int):
+    """Run the policy in the simulator under its training randomization; keep what the gap needs."""
+    from s2r.envs.vector import make_vector_env
+    from s2r.train.common import image_input, to_torch
+    from s2r.train.config import TrainConfig
+    from s2r.train.ppo import env_config, final_infos
+
+    tc = TrainConfig(**{k: v for k, v in cfg.items() if k in TrainConfig.__dataclass_fields__})
+    envs = make_vector_env(env_config(tc), num_envs)
+    feats, actions, frames, privs, states = [], [], [], [], []
+    hist = np.zeros((3, 32), np.int64)
+    done_eps = 0
+    obs, _ = envs.reset(seed=[seed + i for i in range(num_envs)])
+    with torch.no_grad():
+        while done_eps < episodes:
+            o = to_torch(obs)
+            img = image_input(o)
+            feats.append(agent.features(img).numpy())
+            a = agent(img, o["state"])
+            actions.append(a.numpy())
+            privs.append(o["priv"].numpy())
+            states.append(o["state"].numpy())
+            rgb = obs["rgb"]
+            if len(frames) < 64:
+                frames.extend(list(rgb))
+            for c in range(3):
+                hist[c] += np.bincount((rgb[..., c].reshape(-1) // 8).astype(np.int64), minlength=32)
+            obs, _, term, trunc, info = envs.step(a.numpy())
+            done_eps += int((term | trunc).sum())
+    info = envs.call("env_info")[0]
+    envs.close()
+    F = np.concatenate(feats)
+    A = np.concatenate(actions)
+    ref = dict(
+        feature_mean=F.mean(0), feature_cov=np.cov(F, rowvar=False), feature_sample=F[:1024],
+        color_hist=hist, color_mean=np.stack(frames).reshape(-1, 3).mean(0) / 255.0,
+        color_std=np.stack(frames).reshape(-1, 3).std(0) / 255.0,
+        action_mean=A.mean(0), action_std=A.std(0), action_sample=A[:1024],
+        frames=np.stack(frames[:64]).astype(np.uint8), priv_mean=np.concatenate(privs).mean(0),
+        state_mean=np.concatenate(states).mean(0), n_frames=np.array(len(F)),
+    )
+    return ref, info
+
+
+def run(cfg: ExportConfig) -> dict:
+    from s2r.errors import UserError
+    from s2r.train.common import load_checkpoint
+
+    ckpt = load_checkpoint(cfg.checkpoint)
+    agent, tcfg = load_agent(ckpt)
+    out = Path(cfg.out)
+    if cfg.reference_episodes < 1:
+        raise UserError(f"--reference-episodes {cfg.reference_episodes}: need at least one")
+    ref, env_info = sim_reference(agent, tcfg, cfg.reference_episodes, cfg.reference_seed, cfg.num_envs)
+    scale = agent_scale(env_info)
+    eager = DeployPolicy(agent, float(scale[0]), -float(scale[3]), torch.as_tensor(ref["priv_mean"])).eval()
+    module = torch.jit.script(eager)
+    buf = io.BytesIO()
+    torch.jit.save(module, buf)
+    write_bytes(out / "policy.pt", buf.getvalue())
+    npz = io.BytesIO()
+    np.savez_compressed(npz, **ref)
+    write_bytes(out / "sim_reference.npz", npz.getvalue())
+    meta = policy_meta(tcfg, ckpt, agent, env_info)
+    meta["policy_sha256"] = sha256(out / "policy.pt")
+    if cfg.format == "onnx":
+        meta["files"]["policy.onnx"] = export_onnx(eager, module, out / "policy.onnx", meta)
+    write_json(out / "policy.json", meta)
+    size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
+    return dict(bundle=str(out), policy_pt_bytes=(out / "policy.pt").stat().st_size, bundle_bytes=size,
+                sim_frames=int(ref["n_frames"]), sha256=meta["policy_sha256"])
+
+
+def export_onnx(eager: nn.Module, module: torch.jit.ScriptModule, path: Path, meta: dict) -> str:
+    """forward() as ONNX; checked against TorchScript with onnxruntime when it is installed."""
+    h, w, c = (meta["observation"]["image"][k] for k in ("height", "width", "channels"))
+    img = torch.randint(0, 255, (2, h, w, c), dtype=torch.uint8)
+    st = torch.randn(2, meta["observation"]["state"]["dim"])
+
+    class Fwd(nn.Module):
+        def __init__(self, m):
+            super().__init__()
+            self.m = m
+
+        def forward(self, image, state):
+            return self.m(image, state)
+
+    buf = io.BytesIO()
+    torch.onnx.export(Fwd(eager), (img, st), buf, input_names=["image", "state"], output_names=["action"],
+                      dynamic_axes={"image": {0: "batch"}, "state": {0: "batch"}, "action": {0: "batch"}},
+                      opset_version=17, dynamo=False)
+    write_bytes(path, buf.getvalue())
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return "ONNX (forward only; onnxruntime not installed, not checked)"
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = sess.run(None, {"image": img.numpy(), "state": st.numpy()})[0]
+    want = module(img, st).detach().numpy()
+    err = float(np.abs(got - want).max())
+    if err > 1e-4:
+        raise RuntimeError(f"ONNX export disagrees with TorchScript by {err}")
+    return f"ONNX (forward only; onnxruntime agrees to {err:.1e})"

@@ -1,0 +1,106 @@
+"""Sim-to-real gap metrics in the policy's own feature space, numpy only (runs on a robot's computer).
+
+- Fréchet distance between Gaussians fitted to sim and real encoder features (FID's formula, our encoder).
+- KID: the unbiased squared MMD with the cubic polynomial kernel (Bińkowski et al. 2018), on the same features.
+- Per-frame OOD score: Mahalanobis distance to the sim features, divided by the sim frames' own 99th
+  percentile of it (score > 1: the frame lies further out than 99% of simulated frames).
+- Colour: per-channel mean / std and histogram distance (1 - intersection) against simulated frames.
+- Actions: per-dimension 1-D Wasserstein distance between real-frame and sim-frame actions, in units of the
+  sim actions' standard deviation.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+
+def _sqrtm_psd(a: np.ndarray) -> np.ndarray:
+    w, v = np.linalg.eigh((a + a.T) / 2)
+    return (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+
+
+def frechet(mu1: np.ndarray, cov1: np.ndarray, mu2: np.ndarray, cov2: np.ndarray) -> float:
+    """||mu1 - mu2||^2 + Tr(C1 + C2 - 2 (C1^1/2 C2 C1^1/2)^1/2)."""
+    s1 = _sqrtm_psd(cov1)
+    covmean = _sqrtm_psd(s1 @ cov2 @ s1)
+    return float(max(0.0, np.sum((mu1 - mu2) ** 2) + np.trace(cov1) + np.trace(cov2) - 2 * np.trace(covmean)))
+
+
+def _poly(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return (x @ y.T / x.shape[1] + 1.0) ** 3
+
+
+def kid(x: np.ndarray, y: np.ndarray, subsets: int = 20, subset_size: int = 256, seed: int = 0) -> tuple[float, float]:
+    """Mean and std over subsets of the unbiased MMD^2 (needs at least 2 samples on each side)."""
+    m = min(len(x), len(y), subset_size)
+    if m < 2:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    vals = []
+    for _ in range(subsets):
+        a = x[rng.choice(len(x), m, replace=False)]
+        b = y[rng.choice(len(y), m, replace=False)]
+        kxx, kyy, kxy = _poly(a, a), _poly(b, b), _poly(a, b)
+        mmd = ((kxx.sum() - np.trace(kxx)) + (kyy.sum() - np.trace(kyy))) / (m * (m - 1)) - 2 * kxy.mean()
+        vals.append(mmd)
+    return float(np.mean(vals)), float(np.std(vals))
+
+
+class OODScorer:
+    """Mahalanobis distance to the sim feature distribution, in units of its 99th percentile on sim frames."""
+
+    def __init__(self, mean: np.ndarray, cov: np.ndarray, sim_sample: np.ndarray, ridge: float = 1e-3):
+        d = cov.shape[0]
+        reg = cov + ridge * (np.trace(cov) / d + 1e-12) * np.eye(d)
+        self.mean, self.prec = mean, np.linalg.inv(reg)
+        self.ref = float(np.percentile(self.distance(sim_sample), 99)) if len(sim_sample) else 1.0
+
+    def distance(self, f: np.ndarray) -> np.ndarray:
+        z = f - self.mean
+        return np.sqrt(np.einsum("ij,jk,ik->i", z, self.prec, z).clip(min=0))
+
+    def __call__(self, f: np.ndarray) -> np.ndarray:
+        return self.distance(f) / max(self.ref, 1e-9)
+
+
+def wasserstein_1d(a: np.ndarray, b: np.ndarray, n: int = 200) -> float:
+    """W1 between two 1-D samples through their quantile functions."""
+    if len(a) == 0 or len(b) == 0:
+        return float("nan")
+    q = (np.arange(n) + 0.5) / n
+    return float(np.mean(np.abs(np.quantile(a, q) - np.quantile(b, q))))
+
+
+def color_gap(real_hist: np.ndarray, sim_hist: np.ndarray, real_mean: np.ndarray, real_std: np.ndarray,
+              sim_mean: np.ndarray, sim_std: np.ndarray) -> dict:
+    rh = real_hist / np.maximum(real_hist.sum(1, keepdims=True), 1)
+    sh = sim_hist / np.maximum(sim_hist.sum(1, keepdims=True), 1)
+    inter = np.minimum(rh, sh).sum(1)
+    return dict(real_mean=real_mean.tolist(), sim_mean=sim_mean.tolist(), real_std=real_std.tolist(),
+                sim_std=sim_std.tolist(), hist_distance=(1 - inter).tolist(),
+                mean_shift=float(np.abs(real_mean - sim_mean).mean()))
+
+
+def action_gap(real: np.ndarray, sim: np.ndarray, names: Optional[list[str]] = None) -> dict:
+    std = sim.std(0) + 1e-6
+    w = [wasserstein_1d(real[:, i], sim[:, i]) / std[i] for i in range(sim.shape[1])]
+    names = names or [f"a{i}" for i in range(sim.shape[1])]
+    return dict(w1_over_sim_std=dict(zip(names, [float(v) for v in w])), mean_w1_over_sim_std=float(np.nanmean(w)),
+                real_mean=real.mean(0).tolist(), sim_mean=sim.mean(0).tolist())
+
+
+def feature_gap(real: np.ndarray, ref: dict) -> dict:
+    """Fréchet distance and KID of real features against the bundle's sim_reference."""
+    mu_s, cov_s, sample = ref["feature_mean"], ref["feature_cov"], ref["feature_sample"]
+    mu_r = real.mean(0)
+    cov_r = np.cov(real, rowvar=False) if len(real) > 1 else np.zeros_like(cov_s)
+    k, k_std = kid(real, sample)
+    # the sim-vs-sim baseline: what two halves of simulated frames score against each other
+    half = len(sample) // 2
+    base = frechet(sample[:half].mean(0), np.cov(sample[:half], rowvar=False), sample[half:].mean(0),
+                   np.cov(sample[half:], rowvar=False)) if half > 2 else float("nan")
+    return dict(frechet=frechet(mu_r, cov_r, mu_s, cov_s), kid=k, kid_std=k_std, frechet_sim_baseline=base,
+                frames_used=int(len(real)), note=None if len(real) > 1 else
+                "one frame: Fréchet uses a zero covariance for it, KID needs two or more")

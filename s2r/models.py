@@ -1,0 +1,146 @@
+"""The policy's networks, in torch alone (no simulator): exported to TorchScript as they are.
+
+``Preprocess`` is the one image preprocessing of s2r: training calls it, ``policy.pt`` contains it, and the MCAP
+adapter feeds it. uint8 ``[B, H, W, C]`` in, normalized float ``[B, C, h, w]`` at the policy's resolution out.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+# Per-channel statistics of GraspDice wrist frames under the `full` profile (rounded), RGB then depth (m).
+RGB_MEAN = (0.45, 0.42, 0.40)
+RGB_STD = (0.25, 0.25, 0.25)
+
+
+class Preprocess(nn.Module):
+    """uint8 [B, H, W, C] (RGB, optionally + depth in mm as a 4th channel) -> float [B, C, size, size]."""
+
+    def __init__(self, size: int = 64, channels: int = 3, depth_scale_m: float = 1.0):
+        super().__init__()
+        self.size = size
+        self.channels = channels
+        mean = list(RGB_MEAN) + [0.3] * (channels - 3)
+        std = list(RGB_STD) + [0.2] * (channels - 3)
+        self.register_buffer("mean", torch.tensor(mean).view(1, channels, 1, 1))
+        self.register_buffer("std", torch.tensor(std).view(1, channels, 1, 1))
+        self.depth_scale_m = depth_scale_m
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        x = image.permute(0, 3, 1, 2).float()
+        rgb = x[:, :3] / 255.0
+        if self.channels > 3:
+            x = torch.cat([rgb, x[:, 3:] * (self.depth_scale_m / 1000.0)], dim=1)
+        else:
+            x = rgb
+        if x.shape[-2] != self.size or x.shape[-1] != self.size:
+            x = F.interpolate(x, size=(self.size, self.size), mode="bilinear", align_corners=False, antialias=True)
+        return (x - self.mean) / self.std
+
+
+class ResBlock(nn.Module):
+    def __init__(self, c: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(c, c, 3, padding=1)
+        self.conv2 = nn.Conv2d(c, c, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.conv2(F.relu(self.conv1(F.relu(x))))
+
+
+class Encoder(nn.Module):
+    """A small ResNet ending in global average pooling (the seed's backbone shape).
+
+    A grasp needs to know *where* the dice is, which plain average pooling throws away. Two things keep it:
+    coordinate channels on the input (CoordConv), and pooling the last maps also weighted by the pixel
+    coordinates (the average of M, M*x and M*y: first moments, a soft keypoint per channel).
+    """
+
+    def __init__(self, in_channels: int = 3, widths: tuple[int, ...] = (16, 32, 64), moments: bool = True):
+        super().__init__()
+        layers: list[nn.Module] = [nn.Conv2d(in_channels + 2, widths[0], 3, stride=2, padding=1)]
+        c = widths[0]
+        for w in widths[1:]:
+            layers += [nn.Conv2d(c, w, 3, stride=2, padding=1), ResBlock(w)]
+            c = w
+        self.body = nn.Sequential(*layers)
+        self.moments = moments
+        self.out_dim = c * (3 if moments else 1)
+
+    def feature_maps(self, x: torch.Tensor) -> torch.Tensor:
+        b, _, h, w = x.shape
+        ys = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype).view(1, 1, h, 1).expand(b, 1, h, w)
+        xs = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype).view(1, 1, 1, w).expand(b, 1, h, w)
+        return F.relu(self.body(torch.cat([x, ys, xs], dim=1)))
+
+    def pool(self, maps: torch.Tensor) -> torch.Tensor:
+        """Global average pooling of the maps (and, with moments, of the maps times x and y)."""
+        if not self.moments:
+            return maps.mean(dim=(2, 3))
+        b, c, h, w = maps.shape
+        ys = torch.linspace(-1.0, 1.0, h, device=maps.device, dtype=maps.dtype).view(1, 1, h, 1)
+        xs = torch.linspace(-1.0, 1.0, w, device=maps.device, dtype=maps.dtype).view(1, 1, 1, w)
+        return torch.cat([maps.mean(dim=(2, 3)), (maps * xs).mean(dim=(2, 3)), (maps * ys).mean(dim=(2, 3))], dim=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.pool(self.feature_maps(x))
+
+
+def mlp(inp: int, hidden: int, out: int, layers: int = 2) -> nn.Sequential:
+    mods: list[nn.Module] = []
+    d = inp
+    for _ in range(layers):
+        mods += [nn.Linear(d, hidden), nn.ReLU()]
+        d = hidden
+    mods.append(nn.Linear(d, out))
+    return nn.Sequential(*mods)
+
+
+class ActorCritic(nn.Module):
+    """Vision actor (image + proprioception) and a critic that may also see privileged state (asymmetric).
+
+    The critic reads the encoder's features detached, so value regression never pulls the actor's features.
+    """
+
+    def __init__(self, state_dim: int, action_dim: int, priv_dim: int, image_size: int = 64, channels: int = 3,
+                 hidden: int = 256, asymmetric_critic: bool = True, context_head: bool = False,
+                 log_std_init: float = -1.6):
+        super().__init__()
+        self.preprocess = Preprocess(image_size, channels)
+        self.encoder = Encoder(channels)
+        f = self.encoder.out_dim
+        self.actor = mlp(f + state_dim, hidden, action_dim)
+        self.log_std = nn.Parameter(torch.full((action_dim,), log_std_init))
+        self.asymmetric_critic = asymmetric_critic
+        self.critic = mlp(f + state_dim + (priv_dim if asymmetric_critic else 0), hidden, 1)
+        # context head (the seed's third trial): objectness and grippability from the image
+        self.context = nn.Linear(f, 2) if context_head else None
+        # auxiliary head: where the dice is relative to the tcp (a privileged label in training only); it
+        # teaches the encoder to localize the dice far faster than the action loss alone
+        self.aux = nn.Linear(f, 3)
+        self.state_dim, self.action_dim, self.priv_dim = state_dim, action_dim, priv_dim
+
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        return self.encoder(self.preprocess(image))
+
+    def actor_mean(self, feat: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        return self.actor(torch.cat([feat, state], dim=1))
+
+    def value(self, feat: torch.Tensor, state: torch.Tensor, priv: Optional[torch.Tensor]) -> torch.Tensor:
+        parts = [feat.detach(), state]
+        if self.asymmetric_critic:
+            assert priv is not None
+            parts.append(priv)
+        return self.critic(torch.cat(parts, dim=1)).squeeze(-1)
+
+    def dist(self, feat: torch.Tensor, state: torch.Tensor) -> torch.distributions.Normal:
+        mean = self.actor_mean(feat, state)
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+
+    def forward(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Deterministic action."""
+        return self.actor_mean(self.features(image), state).clamp(-1.0, 1.0)

@@ -1,0 +1,121 @@
+"""Every hyper-parameter of ``s2r train`` and ``s2r eval`` in one typed config (parsed by tyro)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Optional
+
+
+@dataclass
+class TrainConfig:
+    """Demonstrations -> behaviour cloning -> PPO fine-tuning (asymmetric critic), on K CPU workers.
+
+    The defaults are the recipe: `s2r train --run-dir DIR` and nothing else.
+    """
+
+    run_dir: Path
+    """checkpoints/, metrics.csv, TensorBoard events, config.json"""
+    resume: bool = False
+    """continue the run in run_dir from its last checkpoint (weights, optimizer, RNG, step, ADR)"""
+    seed: int = 0
+    total_steps: int = 100_000
+    """environment decisions of PPO fine-tuning (all workers together; demos not counted)"""
+    num_envs: int = 2
+    """CPU worker processes"""
+    time_limit_min: float = 55.0
+    """stop PPO after this many wall-clock minutes since the start, demos and BC included (0: no limit)"""
+
+    # environment
+    profile: str = "full"
+    """randomization profile during demos, training and evaluation"""
+    reward_mode: Literal["normalized_dense", "dense", "sparse", "seed"] = "normalized_dense"
+    control_mode: str = "pd_ee_waypoint"
+    max_episode_steps: int = 8
+    """decisions per episode (the real robot had 5-16)"""
+    waypoint_time: float = 0.5
+    image_size: int = 64
+    use_depth: bool = False
+
+    # demonstrations and behaviour cloning
+    demo_episodes: int = 1500
+    bc_epochs: int = 12
+    bc_batch_size: int = 32
+    """small batches: localizing a 5-pixel dice needs many gradient steps more than large batches"""
+    bc_lr: float = 1e-3
+    bc_coef: float = 1.0
+    """weight of the BC term during PPO at its start; decays linearly to bc_coef_final"""
+    bc_coef_final: float = 0.5
+    relabel: bool = True
+    """also clone the expert's action on the states the policy visits (DAgger-style; the labels are free in sim)"""
+    disturbance_prob: float = 0.0
+    """teacher interventions: per episode, the expert acts with this probability (BC term only, not PPO)"""
+
+    # PPO (CleanRL's continuous-action recipe)
+    num_steps: int = 64
+    """decisions per worker per rollout"""
+    learning_rate: float = 3e-4
+    anneal_lr: bool = True
+    gamma: float = 0.9
+    gae_lambda: float = 0.95
+    update_epochs: int = 4
+    num_minibatches: int = 2
+    norm_adv: bool = True
+    clip_coef: float = 0.2
+    clip_vloss: bool = True
+    ent_coef: float = 0.0
+    """entropy bonus weight (the seed's experiments varied it)"""
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    target_kl: Optional[float] = 0.05
+    log_std_init: float = -1.6
+    asymmetric_critic: bool = True
+    """the critic also sees privileged state (dice pose, grasp); the actor never does"""
+    context_head: bool = False
+    """predict objectness and grippability from the image (loss weight context_coef)"""
+    context_coef: float = 0.1
+    aux_coef: float = 1.0
+    """auxiliary loss: regress the dice's position relative to the tcp from the image (privileged label)"""
+
+    # ADR (automatic domain randomization)
+    adr: bool = False
+    adr_params: Optional[list[str]] = None
+    """axis.param names to drive (default: every numeric range of the profile)"""
+
+    # evaluation, checkpoints, logging
+    eval_every: int = 10
+    """updates between evaluations on held-out seeds"""
+    eval_episodes: int = 20
+    eval_seed: int = 1_000_000
+    """held-out seeds start here (training seeds are below)"""
+    checkpoint_every: int = 5
+    """updates between checkpoints (and one at the end, and the best by evaluation)"""
+    torch_threads: int = 2
+    tensorboard: bool = True
+
+
+@dataclass
+class EvalConfig:
+    """Evaluate a checkpoint, or an exported bundle through the path a robot would use."""
+
+    out: Path
+    """report JSON: success_rate, per-episode returns and lengths"""
+    checkpoint: Optional[Path] = None
+    policy: Optional[Path] = None
+    """an exported bundle folder (policy.pt + policy.json)"""
+    episodes: int = 100
+    seed: int = 1_000_000
+    profile: Optional[str] = None
+    """default: the profile the policy was trained with"""
+    num_envs: int = 2
+    reward_mode: Optional[str] = None
+
+
+def to_dict(cfg) -> dict:
+    from dataclasses import asdict
+
+    d = asdict(cfg)
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in d.items()}
+
+
+__all__ = ["TrainConfig", "EvalConfig", "to_dict", "field"]
