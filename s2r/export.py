@@ -33,7 +33,7 @@ class ExportConfig:
     """bundle folder"""
     format: Literal["torchscript", "onnx"] = "torchscript"
     """onnx: also write policy.onnx (TorchScript is always written)"""
-    reference_episodes: int = 32
+    reference_episodes: int = 100
     """simulated episodes (policy acting, training randomization) behind sim_reference.npz"""
     reference_seed: int = 2_000_000
     num_envs: int = 2
@@ -153,7 +153,7 @@ def policy_meta(cfg: dict, ckpt: dict, agent: ActorCritic, env_info: dict) -> di
         "action": {
             "dim": len(ACTION_LAYOUT), "layout": ACTION_LAYOUT,
             "units": ["m", "m", "m", "rad", "rad", "rad", "command"],
-            "bounds": {"low": (-agent_scale(env_info)).tolist(), "high": agent_scale(env_info).tolist()},
+            "bounds": {"low": (-np.abs(agent_scale(env_info))).tolist(), "high": np.abs(agent_scale(env_info)).tolist()},
             "scale_from_normalized": agent_scale(env_info).tolist(),
             "meaning": "end-effector (tcp) delta in the base frame: translation, then XYZ-Euler rotation "
                        "(ManiSkill's root-aligned body rotation; its sign convention), applied as one waypoint "
@@ -172,7 +172,9 @@ def policy_meta(cfg: dict, ckpt: dict, agent: ActorCritic, env_info: dict) -> di
 
 
 def agent_scale(env_info: dict) -> np.ndarray:
-    return np.array([env_info["pos_bound"]] * 3 + [env_info["rot_bound"]] * 3 + [1.0], np.float32)
+    """Normalized action -> controller units, as the controller applies it (ManiSkill scales rotation by its
+    negative lower bound, hence the minus)."""
+    return np.array([env_info["pos_bound"]] * 3 + [-env_info["rot_bound"]] * 3 + [1.0], np.float32)
 
 
 def sim_reference(agent: ActorCritic, cfg: dict, episodes: int, seed: int, num_envs: int):
@@ -230,7 +232,7 @@ def run(cfg: ExportConfig) -> dict:
         raise UserError(f"--reference-episodes {cfg.reference_episodes}: need at least one")
     ref, env_info = sim_reference(agent, tcfg, cfg.reference_episodes, cfg.reference_seed, cfg.num_envs)
     scale = agent_scale(env_info)
-    eager = DeployPolicy(agent, float(scale[0]), -float(scale[3]), torch.as_tensor(ref["priv_mean"])).eval()
+    eager = DeployPolicy(agent, float(scale[0]), float(scale[3]), torch.as_tensor(ref["priv_mean"])).eval()
     module = torch.jit.script(eager)
     buf = io.BytesIO()
     torch.jit.save(module, buf)

@@ -108,7 +108,7 @@ class ActorCritic(nn.Module):
 
     def __init__(self, state_dim: int, action_dim: int, priv_dim: int, image_size: int = 64, channels: int = 3,
                  hidden: int = 256, asymmetric_critic: bool = True, context_head: bool = False,
-                 log_std_init: float = -1.6):
+                 log_std_init: float = -2.3):
         super().__init__()
         self.preprocess = Preprocess(image_size, channels)
         self.encoder = Encoder(channels)

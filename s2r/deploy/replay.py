@@ -101,7 +101,7 @@ class Replayer:
     # ------------------------------------------------------------------ per frame
     def _decode_adapt(self, ts: TopicState, m, intr):
         try:
-            if ts.plan is None:
+            if ts.plan is None or (intr is not None and ts.plan.note.startswith("no CameraInfo")):
                 hint = compressed_size_hint(m.msg) if ts.kind == "compressed" else None
                 if hint is None:
                     d0 = decode(ts.kind, m.msg, 1)

@@ -77,8 +77,8 @@ class TrainObs(gym.Wrapper):
         """What an exported policy's metadata needs from the simulator."""
         u = self.env.unwrapped
         arm = u.agent.controller.controllers["arm"].config
-        rc = u.hand_camera.camera._render_cameras[0]
-        return dict(control_freq=float(u.control_freq), sim_freq=float(u.sim_freq), fovy=float(rc.fovy),
+        # the nominal FOV (the camera axis randomizes the rendered one around it)
+        return dict(control_freq=float(u.control_freq), sim_freq=float(u.sim_freq), fovy=float(u.hand_camera.config.fov),
                     pos_bound=float(np.max(arm.pos_upper)), rot_bound=float(np.max(np.abs(arm.rot_lower))),
                     control_mode=u.agent.control_mode)
 

@@ -2,8 +2,9 @@
 
 - Fréchet distance between Gaussians fitted to sim and real encoder features (FID's formula, our encoder).
 - KID: the unbiased squared MMD with the cubic polynomial kernel (Bińkowski et al. 2018), on the same features.
-- Per-frame OOD score: Mahalanobis distance to the sim features, divided by the sim frames' own 99th
-  percentile of it (score > 1: the frame lies further out than 99% of simulated frames).
+- Per-frame OOD score: Mahalanobis distance to the sim features (covariance ridge-regularized, so a few hundred
+  frames suffice), divided by the sim frames' own 99th percentile of it (score > 1: the frame lies further out
+  than 99% of simulated frames).
 - Colour: per-channel mean / std and histogram distance (1 - intersection) against simulated frames.
 - Actions: per-dimension 1-D Wasserstein distance between real-frame and sim-frame actions, in units of the
   sim actions' standard deviation.
@@ -51,7 +52,7 @@ def kid(x: np.ndarray, y: np.ndarray, subsets: int = 20, subset_size: int = 256,
 class OODScorer:
     """Mahalanobis distance to the sim feature distribution, in units of its 99th percentile on sim frames."""
 
-    def __init__(self, mean: np.ndarray, cov: np.ndarray, sim_sample: np.ndarray, ridge: float = 1e-3):
+    def __init__(self, mean: np.ndarray, cov: np.ndarray, sim_sample: np.ndarray, ridge: float = 0.05):
         d = cov.shape[0]
         reg = cov + ridge * (np.trace(cov) / d + 1e-12) * np.eye(d)
         self.mean, self.prec = mean, np.linalg.inv(reg)

@@ -39,17 +39,18 @@ class TrainConfig:
 
     # demonstrations and behaviour cloning
     demo_episodes: int = 1500
-    bc_epochs: int = 12
+    bc_epochs: int = 20
     bc_batch_size: int = 32
     """small batches: localizing a 5-pixel dice needs many gradient steps more than large batches"""
     bc_lr: float = 1e-3
     bc_coef: float = 1.0
     """weight of the BC term during PPO at its start; decays linearly to bc_coef_final"""
-    bc_coef_final: float = 0.5
+    bc_coef_final: float = 1.0
     relabel: bool = True
     """also clone the expert's action on the states the policy visits (DAgger-style; the labels are free in sim)"""
-    disturbance_prob: float = 0.0
-    """teacher interventions: per episode, the expert acts with this probability (BC term only, not PPO)"""
+    disturbance_prob: float = 0.2
+    """teacher interventions: per episode, the expert acts with this probability (BC term only, not PPO); they
+    keep successful grasps in the rollouts while the vision policy is still poor (DAgger's beta)"""
 
     # PPO (CleanRL's continuous-action recipe)
     num_steps: int = 64
@@ -68,7 +69,8 @@ class TrainConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     target_kl: Optional[float] = 0.05
-    log_std_init: float = -1.6
+    log_std_init: float = -2.3
+    """exploration noise (std 0.1 of the normalized action, 1.5 cm per waypoint): precise grasps need little"""
     asymmetric_critic: bool = True
     """the critic also sees privileged state (dice pose, grasp); the actor never does"""
     context_head: bool = False

@@ -54,6 +54,30 @@ def build_agent(cfg: TrainConfig, obs_space) -> ActorCritic:
         asymmetric_critic=cfg.asymmetric_critic, context_head=cfg.context_head, log_std_init=cfg.log_std_init)
 
 
+def compute_gae(rewards, values, dones, next_value, next_done, gamma: float, lam: float):
+    """Generalized advantage estimation over a [T, N] rollout (CleanRL's convention: dones[t] marks that
+    obs[t] starts a new episode). Returns (advantages, returns)."""
+    T = rewards.shape[0]
+    advantages = torch.zeros_like(rewards)
+    lastgaelam = torch.zeros_like(rewards[0])
+    for t in reversed(range(T)):
+        if t == T - 1:
+            nextnonterminal, nextvalues = 1.0 - next_done, next_value
+        else:
+            nextnonterminal, nextvalues = 1.0 - dones[t + 1], values[t + 1]
+        delta = rewards[t] + gamma * nextvalues * nextnonterminal - values[t]
+        advantages[t] = lastgaelam = delta + gamma * lam * nextnonterminal * lastgaelam
+    return advantages, advantages + values
+
+
+def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip: float, mask: torch.Tensor | None = None):
+    """PPO's clipped objective as a loss: mean of max(-A r, -A clip(r, 1 - e, 1 + e)) over the masked samples."""
+    loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+    if mask is None:
+        return loss.mean()
+    return (loss * mask).sum() / mask.sum().clamp(min=1)
+
+
 def final_infos(info: dict, done: np.ndarray) -> list[dict]:
     """Per finished env, its last step's info (SAME_STEP autoreset puts it under final_info)."""
     fi = info.get("final_info", {})
@@ -336,16 +360,8 @@ def run(cfg: TrainConfig) -> dict:
             with torch.no_grad():
                 o = to_torch(next_obs)
                 next_value = agent.value(agent.features(image_input(o)), o["state"], o["priv"])
-                advantages = torch.zeros_like(rewards)
-                lastgaelam = torch.zeros(N)
-                for t in reversed(range(T)):
-                    if t == T - 1:
-                        nextnonterminal, nextvalues = 1.0 - next_done, next_value
-                    else:
-                        nextnonterminal, nextvalues = 1.0 - dones[t + 1], values[t + 1]
-                    delta = rewards[t] + cfg.gamma * nextvalues * nextnonterminal - values[t]
-                    advantages[t] = lastgaelam = delta + cfg.gamma * cfg.gae_lambda * nextnonterminal * lastgaelam
-                returns = advantages + values
+                advantages, returns = compute_gae(rewards, values, dones, next_value, next_done, cfg.gamma,
+                                                  cfg.gae_lambda)
 
             # ---- PPO update (with the BC term on demos and relabelled visited states)
             b = {k: v.reshape((-1,) + v.shape[2:]) for k, v in st.items()}
@@ -374,8 +390,7 @@ def run(cfg: TrainConfig) -> dict:
                     mb_adv = b_adv[mb]
                     if cfg.norm_adv:
                         mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
-                    pg_loss = torch.max(-mb_adv * ratio, -mb_adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef))
-                    pg_loss = (pg_loss * learner).sum() / learner.sum().clamp(min=1)
+                    pg_loss = clipped_surrogate(ratio, mb_adv, cfg.clip_coef, learner)
                     if cfg.clip_vloss:
                         v_clipped = b_val[mb] + (newvalue - b_val[mb]).clamp(-cfg.clip_coef, cfg.clip_coef)
                         v_loss = 0.5 * torch.max((newvalue - b_ret[mb]) ** 2, (v_clipped - b_ret[mb]) ** 2).mean()

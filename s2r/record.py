@@ -1,0 +1,129 @@
+"""``s2r record``: the simulated wrist camera as a ROS 2 MCAP, in the format a real robot logs.
+
+Topics: ``/hand_camera/color/image_raw/compressed`` (sensor_msgs/msg/CompressedImage, JPEG),
+``/hand_camera/color/camera_info`` (sensor_msgs/msg/CameraInfo), ``/joint_states`` (sensor_msgs/msg/JointState)
+and ``/s2r/action`` (std_msgs/msg/Float64MultiArray: the action taken, controller units). Episodes are driven by
+the scripted expert, or by an exported bundle with ``--policy``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+IMAGE_TOPIC = "/hand_camera/color/image_raw/compressed"
+INFO_TOPIC = "/hand_camera/color/camera_info"
+
+
+@dataclass
+class RecordConfig:
+    """Record simulated episodes as a ROS 2 MCAP log."""
+
+    out: Path
+    """the .mcap file to write"""
+    episodes: int = 4
+    seed: int = 0
+    profile: str = "full"
+    policy: Optional[Path] = None
+    """drive the episodes with this bundle (default: the scripted expert)"""
+    image_size: int = 256
+    """rendered size of the logged frames (a real camera logs more pixels than the policy takes)"""
+    jpeg_quality: int = 90
+    control_mode: str = "pd_ee_waypoint"
+    max_episode_steps: int = 8
+    compression: str = "zstd"
+
+
+def run(cfg: RecordConfig) -> dict:
+    import torch
+    from mcap_ros2.writer import Writer
+
+    from s2r.deploy import BundleError, load_policy
+    from s2r.deploy.ros2msgs import SCHEMAS, header
+    from s2r.envs import EnvConfig, make_env
+    from s2r.envs.wrappers import JOINTS
+    from s2r.errors import UserError
+    from s2r.randomizers import ProfileError
+    from s2r.tasks import DiceExpert
+
+    if cfg.episodes < 1:
+        raise UserError(f"--episodes {cfg.episodes}: need at least one")
+    policy = None
+    if cfg.policy is not None:
+        try:
+            policy = load_policy(cfg.policy, with_reference=False)
+        except BundleError as e:
+            raise UserError(str(e)) from None
+    ecfg = EnvConfig(obs_mode="rgb", control_mode=cfg.control_mode, max_episode_steps=cfg.max_episode_steps,
+                     image_size=cfg.image_size, profile=cfg.profile)
+    try:
+        env = make_env(ecfg)
+    except ProfileError as e:
+        raise UserError(str(e)) from None
+    u = env.unwrapped
+    expert = DiceExpert(env)
+    arm = u.agent.controller.controllers["arm"].config
+    scale = np.array([np.max(arm.pos_upper)] * 3 + [-np.max(np.abs(arm.rot_lower))] * 3 + [1.0])
+    rc = u.hand_camera.camera._render_cameras[0]
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name("." + out.name + ".tmp")
+    frames = 0
+    t_ns = 1_700_000_000 * 1_000_000_000  # a fixed epoch: the same seed writes the same bytes
+    period_ns = int(1e9 / u.control_freq)
+    with open(tmp, "wb") as f:
+        w = Writer(f, compression=cfg.compression)
+        sch = {k: w.register_msgdef(k, v) for k, v in SCHEMAS.items()}
+        bar = tqdm(range(cfg.episodes), desc="record", unit="ep")
+        for ep in bar:
+            obs, info = env.reset(seed=cfg.seed + ep)
+            for step in range(cfg.max_episode_steps + 1):
+                rgb = obs["sensor_data"]["hand_camera"]["rgb"][0].cpu().numpy()
+                h = header(t_ns, "camera_color_frame")
+                K = rc.get_intrinsic_matrix()
+                w.write_message(INFO_TOPIC, sch["sensor_msgs/msg/CameraInfo"], {
+                    "header": h, "height": cfg.image_size, "width": cfg.image_size, "distortion_model": "plumb_bob",
+                    "d": [0.0] * 5, "k": K.reshape(-1).tolist(), "r": np.eye(3).reshape(-1).tolist(),
+                    "p": np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(), "binning_x": 0, "binning_y": 0,
+                    "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
+                    log_time=t_ns, publish_time=t_ns)
+                ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+                w.write_message(IMAGE_TOPIC, sch["sensor_msgs/msg/CompressedImage"],
+                                {"header": h, "format": "rgb8; jpeg compressed bgr8", "data": jpg.tobytes()},
+                                log_time=t_ns, publish_time=t_ns)
+                q = u.agent.robot.get_qpos()[0].cpu().numpy().astype(float)
+                w.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
+                    "header": header(t_ns, "base_link"), "name": JOINTS, "position": q.tolist(),
+                    "velocity": u.agent.robot.get_qvel()[0].cpu().numpy().astype(float).tolist(), "effort": []},
+                    log_time=t_ns, publish_time=t_ns)
+                frames += 1
+                if step == cfg.max_episode_steps:
+                    break
+                if policy is not None:
+                    from s2r.envs.wrappers import STATE_LAYOUT  # noqa: F401  (the state the bundle expects)
+
+                    state = torch.cat([obs["agent"]["qpos"][0], obs["extra"]["tcp_pose"][0]]).cpu().numpy()
+                    small = cv2.resize(rgb, (policy.image_shape[1], policy.image_shape[0]), interpolation=cv2.INTER_AREA)
+                    a_ctrl = policy.act(small, state)[0]
+                    action = a_ctrl / scale
+                else:
+                    action = expert.act()[0].cpu().numpy()
+                    a_ctrl = action * scale
+                w.write_message("/s2r/action", sch["std_msgs/msg/Float64MultiArray"], {
+                    "layout": {"dim": [{"label": "action", "size": len(a_ctrl), "stride": len(a_ctrl)}],
+                               "data_offset": 0}, "data": [float(x) for x in a_ctrl]},
+                    log_time=t_ns, publish_time=t_ns)
+                obs, _, term, trunc, info = env.step(action.astype(np.float32))
+                t_ns += period_ns
+                if bool(term.any() or trunc.any()):
+                    break
+            t_ns += 10 * period_ns  # a gap between episodes
+        w.finish()
+    tmp.replace(out)
+    env.close()
+    return dict(out=str(out), episodes=cfg.episodes, frames=frames, bytes=out.stat().st_size)

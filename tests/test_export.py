@@ -1,0 +1,137 @@
+"""The exported bundle: TorchScript equals eager, runs without the simulator, validates what it loads."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT, run_cli
+from s2r.deploy import BundleError, load_policy
+
+
+def test_bundle_files_and_metadata(bundle):
+    for f in ("policy.pt", "policy.json", "sim_reference.npz", "policy.onnx"):
+        assert (bundle / f).is_file(), f
+    meta = json.loads((bundle / "policy.json").read_text())
+    assert meta["schema"] == "s2r.policy/1" and meta["robot"] == "kinova_gen3" and meta["task"] == "GraspDice-v1"
+    im = meta["observation"]["image"]
+    assert (im["height"], im["width"], im["channels"], im["color_order"]) == (64, 64, 3, "RGB")
+    assert im["fov_y_rad"] == pytest.approx(0.6055, abs=2e-3)
+    assert meta["observation"]["state"]["dim"] == len(meta["observation"]["state"]["layout"]) == 16
+    assert meta["action"]["dim"] == 7 and meta["action"]["layout"][-1] == "gripper"
+    assert meta["action"]["scale_from_normalized"][:3] == [pytest.approx(0.15)] * 3
+    assert meta["control_freq_hz"] == pytest.approx(2.0) and meta["controller"] == "pd_ee_waypoint"
+    ref = np.load(bundle / "sim_reference.npz")
+    f = ref["feature_mean"].shape[0]
+    assert ref["feature_cov"].shape == (f, f) and ref["color_hist"].shape == (3, 32) and ref["frames"].ndim == 4
+
+
+def test_torchscript_equals_eager_on_many_frames(bundle):
+    from s2r.export import load_agent
+    from s2r.train.common import load_checkpoint
+
+    agent, _ = load_agent(load_checkpoint(bundle.parent / "ckpt.pt"))
+    p = load_policy(bundle)
+    g = torch.Generator().manual_seed(0)
+    img = torch.randint(0, 256, (128, 64, 64, 3), dtype=torch.uint8, generator=g)
+    state = torch.randn(128, 16, generator=g)
+    with torch.no_grad():
+        eager = agent(img, state)
+        scripted = p.module.normalized(img, state)
+        assert torch.allclose(eager, scripted, atol=1e-5)
+        assert torch.allclose(agent.features(img), p.module.features(img), atol=1e-5)
+        scale = torch.tensor(p.meta["action"]["scale_from_normalized"])
+        ctrl = p.module(img, state)
+        rot = eager[:, 3:6] / eager[:, 3:6].norm(dim=1, keepdim=True).clamp(min=1)
+        assert torch.allclose(ctrl, torch.cat([eager[:, :3], rot, eager[:, 6:]], 1) * scale, atol=1e-5)
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(bundle / "policy.onnx"), providers=["CPUExecutionProvider"])
+    got = sess.run(None, {"image": img[:8].numpy(), "state": state[:8].numpy()})[0]
+    assert np.allclose(got, ctrl[:8].numpy(), atol=1e-4)
+
+
+BLOCK = "import sys\nfor m in ('s2r', 'mani_skill', 'sapien'):\n    sys.modules[m] = None\n"
+
+
+def test_bundle_runs_where_s2r_maniskill_and_sapien_cannot_be_imported(bundle):
+    code = BLOCK + (
+        "import torch\n"
+        "try:\n    import s2r\nexcept ImportError:\n    pass\nelse:\n    raise SystemExit('s2r importable')\n"
+        f"m = torch.jit.load({str(bundle / 'policy.pt')!r})\n"
+        "a = m(torch.zeros((2, 64, 64, 3), dtype=torch.uint8), torch.zeros((2, 16)))\n"
+        "f = m.features(torch.zeros((1, 64, 64, 3), dtype=torch.uint8))\n"
+        "print(tuple(a.shape), tuple(f.shape))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().startswith("(2, 7)")
+
+
+def test_deploy_and_gap_import_without_the_simulator(bundle):
+    code = ("import sys\nfor m in ('mani_skill', 'sapien'):\n    sys.modules[m] = None\n"
+            "import s2r.deploy, s2r.gap, s2r.deploy.replay, s2r.deploy.reader, s2r.deploy.decode\n"
+            f"p = s2r.deploy.load_policy({str(bundle)!r})\nprint(p.act(__import__('numpy').zeros((64, 64, 3), 'uint8')).shape)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "(1, 7)" in r.stdout
+
+
+def test_eval_of_bundle_equals_eval_of_checkpoint(bundle, tmp_path):
+    outs = []
+    for flag, path in (("--checkpoint", bundle.parent / "ckpt.pt"), ("--policy", bundle)):
+        out = tmp_path / f"{flag[2:]}.json"
+        r = run_cli("eval", flag, str(path), "--episodes", "4", "--seed", "123", "--out", str(out))
+        assert r.returncode == 0, r.stderr[-3000:]
+        outs.append(json.loads(out.read_text()))
+    a, b = outs
+    assert a["successes"] == b["successes"] and a["lengths"] == b["lengths"]
+    assert np.allclose(a["returns"], b["returns"], atol=1e-4)
+
+
+def _copy(bundle, tmp_path, name):
+    d = tmp_path / name
+    shutil.copytree(bundle, d)
+    return d
+
+
+def _fix_checksum(d):
+    from s2r.deploy.bundle import sha256
+
+    meta = json.loads((d / "policy.json").read_text())
+    meta["policy_sha256"] = sha256(d / "policy.pt")
+    (d / "policy.json").write_text(json.dumps(meta))
+
+
+def test_broken_bundles_are_refused_in_one_line(bundle, tmp_path):
+    cases = {}
+    d = _copy(bundle, tmp_path, "missing")
+    (d / "policy.pt").unlink()
+    cases[d] = "policy.pt is missing"
+    d = _copy(bundle, tmp_path, "tampered")
+    with open(d / "policy.pt", "ab") as f:
+        f.write(b"\0")
+    cases[d] = "checksum mismatch"
+    d = _copy(bundle, tmp_path, "truncated")
+    data = (d / "policy.pt").read_bytes()
+    (d / "policy.pt").write_bytes(data[: len(data) // 2])
+    _fix_checksum(d)
+    cases[d] = "not a loadable TorchScript module"
+    d = _copy(bundle, tmp_path, "foreign")
+    (d / "policy.pt").write_bytes(np.random.default_rng(0).bytes(4096))
+    _fix_checksum(d)
+    cases[d] = "not a loadable TorchScript module"
+    d = _copy(bundle, tmp_path, "schema")
+    meta = json.loads((d / "policy.json").read_text())
+    meta["schema"] = "s2r.policy/99"
+    (d / "policy.json").write_text(json.dumps(meta))
+    cases[d] = "schema 's2r.policy/99'"
+    for d, match in cases.items():
+        with pytest.raises(BundleError, match=match):
+            load_policy(d)
+    r = run_cli("eval", "--policy", str(tmp_path / "tampered"), "--episodes", "1", "--out", str(tmp_path / "x.json"))
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARN" not in ln]
+    assert r.returncode == 2 and len(lines) == 1 and "checksum mismatch" in lines[0]

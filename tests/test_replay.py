@@ -1,0 +1,186 @@
+"""MCAP replay on logs the tests write themselves (every encoding), on the shared real logs, and on bad input."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+import mcap_factory as mf
+from conftest import run_cli
+from s2r.deploy.decode import decode
+from s2r.deploy.reader import iter_messages, scan
+
+RAW = ["rgb8", "bgr8", "rgba8", "bgra8", "mono8", "mono16", "16UC1", "32FC1", "bayer_rggb8", "bayer_bggr8",
+       "bayer_gbrg8", "bayer_grbg8", "yuv422", "yuv422_yuy2"]
+COMPRESSED = ["jpeg", "png", "rgb8; jpeg compressed bgr8", "bgr8; png compressed bgr8", "mono8; jpeg compressed ",
+              "16UC1; png compressed", "16UC1; compressedDepth"]
+
+
+def decoded_frames(path, topic):
+    out = []
+    for m in iter_messages(path, topics={topic}):
+        if m.topic == topic:
+            out.append(decode(m.kind, m.msg))
+    return out
+
+
+@pytest.mark.parametrize("kind, enc", [("raw", e) for e in RAW] + [("compressed", e) for e in COMPRESSED])
+def test_every_encoding_decodes_to_the_right_pixels(tmp_path, kind, enc):
+    path = mf.write_ros2(tmp_path / "log.mcap", {"/cam/image": (kind, enc)}, frames=1)
+    (d,) = decoded_frames(path, "/cam/image")
+    ref = mf.test_image(seed=0)
+    grey = cv2.cvtColor(ref, cv2.COLOR_RGB2GRAY)
+    lossy = "jpeg" in enc or enc.startswith(("bayer", "yuv"))
+    if d.kind == "color":
+        err = np.abs(d.image.astype(int) - ref.astype(int))
+        assert err.mean() < (12 if lossy else 0.5), f"{enc}: mean error {err.mean()}"
+        assert d.image[18, 24, 0] > 150 and d.image[18, 24, 2] < 90  # the red square is red (RGB order)
+    elif d.kind == "mono":
+        assert np.abs(d.image[..., 0].astype(int) - grey).mean() < (4 if lossy else 1.01)
+    else:
+        expect = (grey.astype(np.float32) * 10 + 300) / 1000 if enc != "32FC1" else grey / 100 + 0.3
+        assert np.allclose(d.image[..., 0], expect, atol=1e-3), enc
+
+
+def test_foxglove_protobuf_decodes_with_the_schema_in_the_file(tmp_path):
+    path = mf.write_foxglove_protobuf(tmp_path / "fox.mcap", shuffled=True)
+    ref = mf.test_image(seed=0)
+    for topic in ("/cam/compressed", "/cam/raw"):
+        d = decoded_frames(path, topic)[0]
+        assert np.abs(d.image.astype(int) - ref.astype(int)).mean() < 0.5, topic
+
+
+def test_foxglove_json_decodes(tmp_path):
+    path = mf.write_foxglove_json(tmp_path / "fox.mcap")
+    ref = mf.test_image(seed=0)
+    assert np.abs(decoded_frames(path, "/json/raw")[0].image.astype(int) - ref).mean() < 0.5
+    assert np.abs(decoded_frames(path, "/json/compressed")[0].image.astype(int) - ref).mean() < 8
+
+
+def test_replay_cli_reports_each_topic_and_writes_actions(bundle, tmp_path):
+    topics = {"/a/image_raw": ("raw", "bgr8"), "/b/image/compressed": ("compressed", "jpeg"),
+              "/c/depth": ("raw", "16UC1")}
+    log = mf.write_ros2(tmp_path / "log.mcap", topics, frames=5, compression="lz4")
+    out = tmp_path / "out"
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(out))
+    assert r.returncode == 0, r.stderr[-3000:]
+    rep = json.loads((out / "report.json").read_text())
+    (f,) = rep["files"]
+    assert f["truncated"] is False
+    by = {t["topic"]: t for t in f["topics"]}
+    assert set(by) == set(topics)
+    for t in ("/a/image_raw", "/b/image/compressed"):
+        assert by[t]["frames"] == 5 and by[t]["failed_frames"] == 0
+        g = by[t]["gap"]
+        assert np.isfinite(g["frechet"]) and np.isfinite(g["kid"]) and "color" in g and "ood" in g
+        assert by[t]["camera_info"] and by[t]["crop"]["note"].startswith("CameraInfo")
+        for fig in by[t]["figures"].values():
+            assert cv2.imread(str(out / fig)) is not None
+    assert by["/a/image_raw"]["encoding"] == "bgr8" and by["/c/depth"]["kind"] == "depth"
+    assert "depth" in by["/c/depth"]
+    rows = (out / "actions.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 10
+    sc = scan(out / "replay.mcap")
+    assert "/s2r/policy_action" in sc.topics and "/a/image_raw" in sc.topics
+    assert "report.md" in [p.name for p in out.iterdir()]
+
+
+def test_topic_flag_picks_one_stream(bundle, tmp_path):
+    log = mf.write_ros2(tmp_path / "log.mcap", {"/a/image": ("raw", "rgb8"), "/b/image": ("raw", "mono8")}, frames=2)
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"), "--topic", "/b/image")
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert [t["topic"] for t in rep["files"][0]["topics"]] == ["/b/image"]
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o2"), "--topic", "/nope")
+    assert r.returncode == 2 and "no topic '/nope'" in r.stderr and "/a/image" in r.stderr
+
+
+def one_line_error(r):
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARN" not in ln]
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+def test_bad_logs_end_with_one_line(bundle, tmp_path):
+    cases = {}
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    cases["empty.mcap"] = "empty file"
+    (tmp_path / "random.mcap").write_bytes(np.random.default_rng(0).bytes(5000))
+    cases["random.mcap"] = "not an MCAP file"
+    ok, png = cv2.imencode(".png", mf.test_image())
+    (tmp_path / "foreign.mcap").write_bytes(png.tobytes())
+    cases["foreign.mcap"] = "not an MCAP file"
+    mf.write_joint_states_only(tmp_path / "noimg.mcap")
+    cases["noimg.mcap"] = "no camera stream"
+    for name, match in cases.items():
+        line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap", str(tmp_path / name),
+                                      "--out", str(tmp_path / ("o_" + name))))
+        assert match in line and name in line
+    assert "/joint_states" in line  # the topics it did find are listed
+
+
+def test_unsupported_encoding_is_named_with_the_supported_ones(bundle, tmp_path):
+    log = mf.write_ros2(tmp_path / "nv.mcap", {"/cam/image": ("raw", "rgb8")}, frames=2)
+    data = log.read_bytes().replace(b"rgb8", b"nv21")  # same length: the messages stay well formed
+    log.write_bytes(data)
+    line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o")))
+    assert "'nv21'" in line and "supported:" in line and "rgb8" in line
+
+
+def test_truncated_log_is_read_to_the_cut(bundle, tmp_path):
+    log = mf.write_ros2(tmp_path / "full.mcap", {"/cam/image": ("raw", "rgb8")}, frames=40, compression="")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[: int(log.stat().st_size * 0.6)])
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(cut), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
+    f = rep["files"][0]
+    assert f["truncated"] is True
+    assert 5 < f["topics"][0]["frames"] < 40
+
+
+def test_corrupt_frames_are_counted_and_skipped(bundle, tmp_path):
+    log = mf.write_ros2(tmp_path / "c.mcap", {"/cam/image/compressed": ("compressed", "jpeg"),
+                                              "/cam2/image": ("raw", "rgb8")}, frames=6, corrupt={1, 4})
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    topics = {t["topic"]: t for t in json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]}
+    for t in topics.values():
+        assert t["frames"] == 4 and t["failed_frames"] == 2, t
+
+
+def test_sim_log_scores_a_smaller_gap_than_real_photos(bundle, tmp_path, shared_mcap):
+    sim = tmp_path / "sim.mcap"
+    r = run_cli("record", "--out", str(sim), "--episodes", "3", "--seed", "5", "--image-size", "64")
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(sim), "--out", str(tmp_path / "s"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    sim_gap = json.loads((tmp_path / "s" / "report.json").read_text())["files"][0]["topics"][0]["gap"]
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(shared_mcap / "foxglove_protobuf_demo.mcap"),
+                "--out", str(tmp_path / "r"))
+    real_gap = json.loads((tmp_path / "r" / "report.json").read_text())["files"][0]["topics"][0]["gap"]
+    assert sim_gap["frechet"] * 3 < real_gap["frechet"], (sim_gap["frechet"], real_gap["frechet"])
+    assert sim_gap["ood"]["mean"] < real_gap["ood"]["mean"]
+
+
+def test_shared_real_logs_each_give_a_report_or_one_line(bundle, tmp_path, shared_mcap):
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(shared_mcap / "spot_cameras_ros2.mcap"),
+                "--out", str(tmp_path / "spot"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    topics = {t["topic"]: t for t in json.loads((tmp_path / "spot" / "report.json").read_text())["files"][0]["topics"]}
+    assert len(topics) == 9 and all(t["frames"] == 1 and t["failed_frames"] == 0 for t in topics.values())
+    hand, hand_jpeg = topics["/spot/camera/hand_color/image"], topics["/spot/camera/hand_color/image/compressed"]
+    assert hand["encoding"] == "rgb8" and hand_jpeg["encoding"] == "rgb8; jpeg compressed bgr8"
+    assert abs(hand["gap"]["frechet"] - hand_jpeg["gap"]["frechet"]) < 0.1 * hand["gap"]["frechet"] + 1e-3
+    depths = [topics[t]["depth"]["median_m"] for t in topics if "depth" in t]
+    assert len(depths) == 3 and np.ptp(depths) < 0.02  # raw, png and compressedDepth agree
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(shared_mcap / "foxglove_protobuf_demo.mcap"),
+                "--out", str(tmp_path / "fox"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    (t,) = json.loads((tmp_path / "fox" / "report.json").read_text())["files"][0]["topics"]
+    assert t["frames"] == 30 and t["encoding"] == "png"
+    line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap",
+                                  str(shared_mcap / "rosbag2_no_images.mcap"), "--out", str(tmp_path / "none")))
+    assert "no camera stream" in line and "/test_topic" in line and "/array_topic" in line

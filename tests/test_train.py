@@ -1,0 +1,126 @@
+"""The trainer: its maths against hand-computed values, and real short runs on the real simulator."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT, run_cli
+from s2r.train.ppo import clipped_surrogate, compute_gae
+
+TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--bc-epochs", "1",
+        "--eval-episodes", "2", "--eval-every", "2", "--checkpoint-every", "1", "--no-tensorboard"]
+
+
+def test_gae_against_hand_computed_values():
+    rewards = torch.tensor([[1.0], [0.0], [2.0]])
+    values = torch.tensor([[0.5], [0.4], [0.3]])
+    dones = torch.tensor([[0.0], [0.0], [1.0]])  # obs[2] starts a new episode
+    adv, ret = compute_gae(rewards, values, dones, torch.tensor([0.2]), torch.tensor([0.0]), gamma=0.9, lam=0.8)
+    # t=2: 2 + .9*.2 - .3 = 1.88 ; t=1: episode ends, 0 - .4 = -.4 ; t=0: 1 + .9*.4 - .5 + .9*.8*(-.4) = .572
+    assert adv[:, 0].tolist() == pytest.approx([0.572, -0.4, 1.88])
+    assert ret[:, 0].tolist() == pytest.approx([1.072, 0.0, 2.18])
+
+
+def test_clipped_objective_against_hand_computed_values():
+    ratio = torch.tensor([0.5, 1.0, 1.5])
+    adv = torch.tensor([1.0, -1.0, 1.0])
+    # per sample max(-A r, -A clip(r, .8, 1.2)): -0.5, 1.0, -1.2
+    assert clipped_surrogate(ratio, adv, 0.2).item() == pytest.approx((-0.5 + 1.0 - 1.2) / 3)
+    assert clipped_surrogate(ratio, adv, 0.2, torch.tensor([1.0, 1.0, 0.0])).item() == pytest.approx(0.25)
+
+
+def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
+    from s2r.envs.vector import make_vector_env
+    from s2r.train.common import image_input, to_torch
+    from s2r.train.config import TrainConfig
+    from s2r.train.ppo import behaviour_clone, build_agent, collect_demos, env_config
+
+    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=4, bc_batch_size=16, profile="light")
+    envs = make_vector_env(env_config(cfg), 1, asynchronous=False)
+    demos = collect_demos(envs, 16, 6, 0, False)
+    agent = build_agent(cfg, envs.single_observation_space)
+    envs.close()
+    torch.manual_seed(0)
+
+    def mse():
+        with torch.no_grad():
+            o = to_torch(demos)
+            return float(((agent(image_input(o), o["state"]) - o["expert"].clamp(-1, 1)) ** 2).mean())
+
+    before = mse()
+    behaviour_clone(agent, demos, cfg)
+    assert mse() < 0.7 * before
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    """Two tiny runs with the same seed (one CLI call each)."""
+    out = []
+    for name in ("a", "b"):
+        d = tmp_path_factory.mktemp(f"run_{name}")
+        r = run_cli("train", "--run-dir", str(d), "--seed", "3", *TINY, timeout=600)
+        assert r.returncode == 0, r.stderr[-3000:]
+        out.append(d)
+    return out
+
+
+def read_metrics(run_dir):
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_short_run_writes_checkpoints_metrics_and_config(tiny_runs):
+    d = tiny_runs[0]
+    assert (d / "checkpoints" / "latest.pt").is_file() and (d / "checkpoints" / "best.pt").is_file()
+    assert (d / "config.json").is_file() and (d / "demos.npz").is_file()
+    rows = read_metrics(d)
+    assert {"global_step", "wall_time", "sps", "success_rate", "episode_return"} <= set(rows[0])
+    assert [int(r["global_step"]) for r in rows] == [0, 32, 64, 96]
+    ck = torch.load(d / "checkpoints" / "latest.pt", weights_only=False)
+    assert ck["global_step"] == 96 and ck["update"] == 3 and "optimizer" in ck and "rng" in ck
+
+
+def test_same_seed_same_first_update(tiny_runs):
+    a, b = (read_metrics(d)[1] for d in tiny_runs)
+    for k in ("episode_return", "policy_loss", "value_loss", "bc_loss"):
+        assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), k
+
+
+def test_resume_after_kill9_completes_the_budget_without_repeats(tmp_path):
+    d = tmp_path / "run"
+    args = [sys.executable, "-m", "s2r", "train", "--run-dir", str(d), "--seed", "1", *TINY]
+    args[args.index("96")] = "160"
+    p = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    ckpt = d / "checkpoints" / "latest.pt"
+    t0 = time.time()
+    try:
+        while time.time() - t0 < 300:
+            if ckpt.exists() and torch.load(ckpt, weights_only=False)["update"] >= 2:
+                break
+            if p.poll() is not None:
+                pytest.fail("the run ended before it could be killed")
+            time.sleep(0.5)
+        os.killpg(p.pid, signal.SIGKILL)  # the whole process group: learner and workers
+    finally:
+        p.wait(timeout=60)
+    killed_at = torch.load(ckpt, weights_only=False)["global_step"]
+    assert 0 < killed_at < 160
+    r = run_cli("train", "--run-dir", str(d), "--seed", "1", *[a for a in args[6:]], "--resume", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    steps = [int(r["global_step"]) for r in read_metrics(d)]
+    assert steps == list(range(0, 161, 32)), steps
+    assert torch.load(ckpt, weights_only=False)["global_step"] == 160
+
+
+def test_train_refuses_bad_input_in_one_line(tmp_path):
+    r = run_cli("train", "--run-dir", str(tmp_path / "r"), "--profile", "nosuch.yaml", "--total-steps", "10")
+    assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("train", "--run-dir", str(tmp_path / "r2"), "--resume")
+    assert r.returncode == 2 and "does not exist" in r.stderr
