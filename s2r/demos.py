@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from s2r.progress import tqdm
 
 from s2r.io import write_json
 

@@ -8,7 +8,7 @@ from typing import Optional
 
 import cv2
 import numpy as np
-from tqdm import tqdm
+from s2r.progress import tqdm
 
 from s2r.io import write_json, write_png
 

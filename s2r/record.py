@@ -14,7 +14,7 @@ from typing import Optional
 
 import cv2
 import numpy as np
-from tqdm import tqdm
+from s2r.progress import tqdm
 
 IMAGE_TOPIC = "/hand_camera/color/image_raw/compressed"
 INFO_TOPIC = "/hand_camera/color/camera_info"

@@ -26,27 +26,9 @@ def shared_mcap() -> Path:
 
 
 def make_checkpoint(path: Path, seed: int = 0, **cfg_overrides) -> Path:
-    """A checkpoint in s2r train's format, with freshly initialized weights (no training needed)."""
-    import torch
+    from s2r.train.ppo import init_checkpoint
 
-    from s2r.envs.wrappers import ACTION_LAYOUT, PRIV_LAYOUT, STATE_LAYOUT
-    from s2r.train.common import rng_state, save_checkpoint
-    from s2r.train.config import TrainConfig, to_dict
-    from s2r.train.ppo import build_agent
-
-    class Box:
-        def __init__(self, *shape):
-            self.shape = shape
-
-    cfg = TrainConfig(run_dir=path.parent, **cfg_overrides)
-    torch.manual_seed(seed)
-    space = dict(rgb=Box(cfg.image_size, cfg.image_size, 3), state=Box(len(STATE_LAYOUT)), priv=Box(len(PRIV_LAYOUT)),
-                 expert=Box(len(ACTION_LAYOUT)))
-    agent = build_agent(cfg, space)
-    save_checkpoint(path, dict(model=agent.state_dict(), optimizer={}, update=0, global_step=0, rng=rng_state(),
-                               adr=None, best=-1.0, config=to_dict(cfg), wall_time=0.0,
-                               obs_space={k: list(v.shape) for k, v in space.items()}, eval_success_rate=None))
-    return path
+    return init_checkpoint(path, seed, **cfg_overrides)
 
 
 @pytest.fixture(scope="session")

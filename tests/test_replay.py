@@ -130,7 +130,8 @@ def test_unsupported_encoding_is_named_with_the_supported_ones(bundle, tmp_path)
 
 
 def test_truncated_log_is_read_to_the_cut(bundle, tmp_path):
-    log = mf.write_ros2(tmp_path / "full.mcap", {"/cam/image": ("raw", "rgb8")}, frames=40, compression="")
+    log = mf.write_ros2(tmp_path / "full.mcap", {"/cam/image": ("raw", "rgb8")}, frames=40, compression="",
+                        chunk_size=20_000)  # many chunks: the cut falls after some of them
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(log.read_bytes()[: int(log.stat().st_size * 0.6)])
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(cut), "--out", str(tmp_path / "o"))

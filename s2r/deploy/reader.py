@@ -115,7 +115,8 @@ def iter_messages(path: Path, topics: Optional[set[str]] = None, decode: bool = 
     decoders: dict[int, object] = {}
     with open(path, "rb") as f:
         reader = NonSeekingReader(f, decoder_factories=factories) if decode else NonSeekingReader(f)
-        it = reader.iter_messages()
+        # file order, streaming: log_time_order=True would sort, i.e. load the whole log into memory
+        it = reader.iter_messages(log_time_order=False)
         while True:
             try:
                 schema, channel, message = next(it)

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 import torch
-from tqdm import tqdm
+from s2r.progress import tqdm
 
 from s2r.io import write_json, write_text
 
@@ -345,7 +345,7 @@ class OutputLog:
             sch, chans = {}, {}
             with open(src, "rb") as f:
                 try:
-                    for schema, channel, _ in NonSeekingReader(f).iter_messages():
+                    for schema, channel, _ in NonSeekingReader(f).iter_messages(log_time_order=False):
                         sch[channel.id] = schema
                         chans[channel.id] = channel
                         if len(chans) > 64:

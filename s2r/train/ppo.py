@@ -19,7 +19,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
-from tqdm import tqdm
+from s2r.progress import tqdm
 
 from s2r.errors import UserError
 from s2r.io import write_bytes, write_json
@@ -76,6 +76,25 @@ def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip: float, mask:
     if mask is None:
         return loss.mean()
     return (loss * mask).sum() / mask.sum().clamp(min=1)
+
+
+def init_checkpoint(path: Path, seed: int = 0, **cfg_overrides) -> Path:
+    """A checkpoint in this trainer's format holding a freshly initialized policy (smoke tests, benchmarks)."""
+    from s2r.envs.wrappers import ACTION_LAYOUT, PRIV_LAYOUT, STATE_LAYOUT
+
+    class Box:
+        def __init__(self, *shape):
+            self.shape = shape
+
+    cfg = TrainConfig(run_dir=Path(path).parent, **cfg_overrides)
+    torch.manual_seed(seed)
+    space = dict(rgb=Box(cfg.image_size, cfg.image_size, 3), state=Box(len(STATE_LAYOUT)), priv=Box(len(PRIV_LAYOUT)),
+                 expert=Box(len(ACTION_LAYOUT)))
+    agent = build_agent(cfg, space)
+    return save_checkpoint(Path(path), dict(
+        model=agent.state_dict(), optimizer={}, update=0, global_step=0, rng=rng_state(), adr=None, best=-1.0,
+        config=to_dict(cfg), wall_time=0.0, obs_space={k: list(v.shape) for k, v in space.items()},
+        eval_success_rate=None))
 
 
 def final_infos(info: dict, done: np.ndarray) -> list[dict]:
@@ -434,6 +453,8 @@ def run(cfg: TrainConfig) -> dict:
             if update % eval_every == 0 or update == num_updates:
                 ev = evaluate(agent_policy(agent), envs, cfg.eval_episodes, cfg.eval_seed)
                 eval_sr = last_eval = ev["success_rate"]
+                print(f"update {update} step {global_step} {(wall_offset + time.time() - t_start) / 60:.1f} min: "
+                      f"held-out success {eval_sr:.2f}", flush=True)
                 if eval_sr > best:
                     best = eval_sr
                     checkpoint(update, "best.pt")

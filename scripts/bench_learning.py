@@ -1,0 +1,67 @@
+"""Success on held-out seeds under the `full` profile versus wall-clock minutes for the default recipe, as PNG.
+
+    python scripts/bench_learning.py --run-dir runs/learning            # trains the default recipe first
+    python scripts/bench_learning.py --run-dir runs/recipe --no-train   # plots an existing run
+
+The curve is the trainer's periodic held-out evaluation (--eval-episodes of it, 20 by default); the final point
+is `s2r eval` of the best checkpoint on 100 held-out seeds. Writes docs/learning_curve.png and a JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-dir", type=Path, default=ROOT / "runs" / "learning")
+    ap.add_argument("--no-train", action="store_true")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
+    args = ap.parse_args()
+    if not args.no_train:
+        subprocess.run([sys.executable, "-m", "s2r", "train", "--run-dir", str(args.run_dir)], check=True)
+    rows = list(csv.DictReader(open(args.run_dir / "metrics.csv")))
+    pts = [(float(r["wall_time"]) / 60, float(r["eval_success_rate"])) for r in rows if r["eval_success_rate"] != ""]
+    ckpt = args.run_dir / "checkpoints" / "best.pt"
+    final = args.run_dir / "eval_100.json"
+    subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(ckpt), "--episodes", str(args.episodes),
+                    "--seed", "1000000", "--out", str(final)], check=True)
+    ev = json.loads(final.read_text())
+    summary = json.loads((args.run_dir / "summary.json").read_text())
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from s2r.io import savefig
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="held-out eval during training (20 seeds)")
+    ax.plot([summary["wall_time_min"]], [ev["success_rate"]], "r*", ms=14,
+            label=f"best checkpoint, {args.episodes} held-out seeds: {ev['success_rate']:.0%}")
+    ax.axhline(0.8, color="grey", ls="--", lw=1, label="target 80%")
+    ax.set_xlabel("wall-clock minutes (demos + BC + PPO, 2 CPU cores)")
+    ax.set_ylabel("success rate (full profile)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title("GraspDice-v1 from the wrist camera: default s2r train recipe")
+    ax.legend(fontsize=8, loc="upper left")
+    savefig(fig, args.out)
+    res = dict(curve=pts, final_success=ev["success_rate"], final_episodes=args.episodes,
+               wall_time_min=summary["wall_time_min"], png=str(args.out))
+    for m, s in pts:
+        print(f"{m:6.1f} min  held-out success {s:.2f}")
+    print(f"best checkpoint on {args.episodes} held-out seeds: {ev['success_rate']:.2f}")
+    print(json.dumps(res))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,89 @@
+"""Env-steps/s of the whole training loop and of the rollouts alone, with K = 1 and 2 CPU workers, and stock
+ManiSkill PickCube-v1 rgb rollouts through the same vector env, in one run.
+
+    python scripts/bench_train.py [--updates 6]
+
+"Rollouts alone" steps the workers with random actions; "training loop" is s2r train's PPO loop (policy
+forward, rollout, GAE, update; evaluation excluded), from its metrics.csv. Both GraspDice-v1 in waypoint mode
+(the recipe's: one decision = one 0.5 s waypoint, 50 physics steps) at 64x64 rgb under the full profile.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+
+def rollout_sps(make_venv, steps: int) -> float:
+    venv = make_venv()
+    venv.reset(seed=0)
+    venv.action_space.seed(0)
+    for _ in range(5):
+        venv.step(venv.action_space.sample())
+    t = time.perf_counter()
+    for _ in range(steps):
+        venv.step(venv.action_space.sample())
+    dt = time.perf_counter() - t
+    n = venv.num_envs
+    venv.close()
+    return steps * n / dt
+
+
+def _pickcube_env():
+    import os
+
+    os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
+    import mani_skill.envs  # noqa: F401
+    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+    return CPUGymWrapper(gym.make("PickCube-v1", obs_mode="rgb", render_backend="cpu",
+                                  sensor_configs=dict(width=64, height=64)))
+
+
+def pickcube_venv(k: int):
+    return gym.vector.AsyncVectorEnv([_pickcube_env] * k, shared_memory=True, context="spawn",
+                                     autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+
+
+def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float]:
+    from s2r.train.config import TrainConfig
+    from s2r.train.ppo import run
+
+    d = tmp / f"k{k}"
+    run(TrainConfig(run_dir=d, num_envs=k, total_steps=64 * k * updates, demo_episodes=4, bc_epochs=1,
+                    eval_episodes=2, eval_every=10_000, checkpoint_every=10_000, tensorboard=False))
+    rows = [r for r in csv.DictReader(open(d / "metrics.csv")) if r["sps"]]
+    rows = rows[1:] or rows  # the first update warms up
+    return float(np.mean([float(r["sps"]) for r in rows])), float(np.mean([float(r["rollout_sps"]) for r in rows]))
+
+
+def main() -> None:
+    from s2r.envs import EnvConfig
+    from s2r.envs.vector import make_vector_env
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--updates", type=int, default=6)
+    ap.add_argument("--steps", type=int, default=100)
+    args = ap.parse_args()
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in (1, 2):
+            ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps)
+            loop, loop_rollout = training_sps(k, args.updates, Path(tmp))
+            pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 2)
+            res[k] = dict(rollout_only=ro, training_loop=loop, rollout_inside_loop=loop_rollout,
+                          loop_over_rollout=loop / ro, pickcube_rollout=pc)
+            print(f"K={k}: rollouts alone {ro:6.1f} steps/s | training loop {loop:6.1f} steps/s "
+                  f"({loop / ro:.0%} of rollouts alone) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
+    print(json.dumps(res))
+
+
+if __name__ == "__main__":
+    main()
