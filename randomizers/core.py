@@ -171,6 +171,19 @@ class RandomizerSet:
     def _seed(self, env, i: int) -> int:
         return int(env._episode_seed[i]) if env._episode_seed is not None else 0
 
+    def _episode_key(self, env, i: int) -> int:
+        """This episode's randomization seed. ManiSkill keeps the episode seed across seedless resets (auto
+        resets in a vector env), so episodes after a seeded reset are numbered: (seed, 0), (seed, 1), ... --
+        the same seed still gives the same sequence of samples, and no two episodes repeat one."""
+        if not hasattr(self, "_count"):
+            self._count = [0] * env.num_envs
+        seeded = getattr(env, "_seeded_reset", True)
+        self._count[i] = 0 if seeded else self._count[i] + 1
+        seed = self._seed(env, i)
+        if self._count[i] == 0:
+            return seed
+        return int(np.random.default_rng([seed & 0xFFFFFFFF, self._count[i], 77]).integers(2**31))
+
     def on_load_scene(self, env) -> None:
         for a in self.active():
             a.on_load_scene(env, axis_seed(self._seed(env, 0), a.name, stream=7))
@@ -188,7 +201,7 @@ class RandomizerSet:
             self.last = [dict() for _ in range(env.num_envs)]
         self._step_rng = getattr(self, "_step_rng", [None] * env.num_envs)
         for i in [int(j) for j in env_idx]:
-            seed = self._seed(env, i)
+            seed = self._episode_key(env, i)
             sample = {}
             if self.adr is not None:
                 boundary = self.adr.begin_episode(axis_seed(seed, "adr"))

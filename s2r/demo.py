@@ -28,7 +28,16 @@ def done(t0: float, what: str) -> None:
     print(f"      -> {what}  ({time.time() - t0:.0f} s)", flush=True)
 
 
-def main(out: Path = ROOT / "runs" / "demo") -> int:
+# (demo scale, smoke-test scale) of each step
+SCALE = {
+    "preview": (16, 2), "demos": (20, 2), "train_steps": (1024, 64), "train_demos": (150, 3), "bc_epochs": (6, 1),
+    "eval": (20, 2), "reference": (30, 4), "record": (4, 1),
+}
+
+
+def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
+    k = 1 if smoke else 0
+    n = {name: v[k] for name, v in SCALE.items()}
     os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
     os.makedirs(os.environ["XDG_RUNTIME_DIR"], exist_ok=True)
     from s2r.demos import DemosConfig
@@ -55,29 +64,31 @@ def main(out: Path = ROOT / "runs" / "demo") -> int:
           "training shows the machinery, not the recipe's success rate.", flush=True)
 
     t = step(1, T, "randomization previews (profile full)")
-    preview(PreviewConfig(out=out / "preview", num=16, seed=0, sheet_cols=5))
+    preview(PreviewConfig(out=out / "preview", num=n["preview"], seed=0, sheet_cols=5, sheet=not smoke,
+                          size=64 if smoke else 128))
     done(t, f"{out / 'preview' / 'preview.png'}, {out / 'preview' / 'axes.png'}, tiles/, params.json")
 
     t = step(2, T, "scripted-expert demonstrations (ManiSkill trajectory format)")
-    d = demos(DemosConfig(out=out / "demos", episodes=20, seed=0))
+    d = demos(DemosConfig(out=out / "demos", episodes=n["demos"], seed=0))
     done(t, f"{d['h5']} + .json, expert success {d['success_rate']:.0%}")
 
     t = step(3, T, "training: demos -> behaviour cloning -> PPO (scaled down)")
-    tr = train(TrainConfig(run_dir=out / "train", total_steps=1024, demo_episodes=150, bc_epochs=6,
-                           eval_episodes=10, eval_every=4, checkpoint_every=4, time_limit_min=10))
+    tr = train(TrainConfig(run_dir=out / "train", total_steps=n["train_steps"], demo_episodes=n["train_demos"],
+                           bc_epochs=n["bc_epochs"], num_steps=32 if smoke else 64, eval_episodes=n["eval"],
+                           eval_every=4, checkpoint_every=4, time_limit_min=10, tensorboard=not smoke))
     ckpt = out / "train" / "checkpoints" / ("best.pt" if (out / "train" / "checkpoints" / "best.pt").exists() else "latest.pt")
     done(t, f"{out / 'train'} (checkpoints/, metrics.csv, tb/), held-out success {tr['last_eval_success']:.0%}")
 
     t = step(4, T, "evaluation on 20 held-out seeds")
-    ev = evaluate(EvalConfig(out=out / "eval.json", checkpoint=ckpt, episodes=20))
+    ev = evaluate(EvalConfig(out=out / "eval.json", checkpoint=ckpt, episodes=n["eval"]))
     done(t, f"{out / 'eval.json'}: success {ev['success_rate']:.0%}")
 
     t = step(5, T, "export: TorchScript bundle (+ ONNX) with its metadata and sim reference")
-    ex = export(ExportConfig(checkpoint=ckpt, out=out / "bundle", format="onnx", reference_episodes=30))
+    ex = export(ExportConfig(checkpoint=ckpt, out=out / "bundle", format="onnx", reference_episodes=n["reference"]))
     done(t, f"{out / 'bundle'} (policy.pt {ex['policy_pt_bytes'] / 1e6:.1f} MB, policy.json, sim_reference.npz, policy.onnx)")
 
     t = step(6, T, "record a simulated wrist-camera log as ROS 2 MCAP")
-    rc = record(RecordConfig(out=out / "sim.mcap", episodes=4, seed=100))
+    rc = record(RecordConfig(out=out / "sim.mcap", episodes=n["record"], seed=100))
     done(t, f"{rc['out']} ({rc['frames']} frames)")
 
     t = step(7, T, "replay the sim log through the bundle: domain-gap report")
@@ -104,4 +115,10 @@ def main(out: Path = ROOT / "runs" / "demo") -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import argparse
+
+    ap = argparse.ArgumentParser(description="s2r's pipeline end to end at a small scale")
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "demo")
+    ap.add_argument("--smoke", action="store_true", help="the smallest scale (the test suite's smoke test)")
+    a = ap.parse_args()
+    sys.exit(main(a.out, a.smoke))

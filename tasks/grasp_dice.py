@@ -103,6 +103,11 @@ class GraspDiceEnv(BaseEnv):
         self.randomizer = randomization
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
+    def reset(self, seed=None, options=None):
+        # the randomizers number the episodes that follow a seeded reset (see RandomizerSet._episode_key)
+        self._seeded_reset = seed is not None
+        return super().reset(seed=seed, options=options)
+
     # -------------------------------------------------------------------------- #
     # Configuration
     # -------------------------------------------------------------------------- #

@@ -251,3 +251,16 @@ def test_preview_cli_refuses_bad_input_in_one_line(tmp_path, args, match):
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
     assert len(lines) == 1 and match in lines[0], r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_auto_resets_draw_new_samples_and_seeds_repeat_the_sequence():
+    """Vector envs reset without a seed: each such episode must get its own randomization, reproducibly."""
+    env = make("full", obs_mode="state")
+
+    def key(info):
+        return json.dumps(info["randomization"]["lighting"]["ambient"].tolist())
+
+    a = [key(env.reset(seed=3)[1])] + [key(env.reset()[1]) for _ in range(3)]
+    b = [key(env.reset(seed=3)[1])] + [key(env.reset()[1]) for _ in range(3)]
+    assert a == b and len(set(a)) == 4
+    env.close()

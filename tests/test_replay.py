@@ -154,7 +154,9 @@ def test_corrupt_frames_are_counted_and_skipped(bundle, tmp_path):
 
 def test_sim_log_scores_a_smaller_gap_than_real_photos(bundle, tmp_path, shared_mcap):
     sim = tmp_path / "sim.mcap"
-    r = run_cli("record", "--out", str(sim), "--episodes", "3", "--seed", "5", "--image-size", "64")
+    # the policy drives the recording, as it drove the bundle's sim reference: same state distribution
+    r = run_cli("record", "--out", str(sim), "--episodes", "4", "--seed", "5", "--image-size", "64",
+                "--policy", str(bundle))
     assert r.returncode == 0, r.stderr[-2000:]
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(sim), "--out", str(tmp_path / "s"))
     assert r.returncode == 0, r.stderr[-2000:]

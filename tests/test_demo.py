@@ -1,0 +1,21 @@
+"""Smoke test of `make demo`'s pipeline at the smallest scale: every step runs and leaves its results."""
+
+import json
+import subprocess
+import sys
+
+from conftest import ROOT
+
+
+def test_demo_pipeline_smoke(tmp_path):
+    out = tmp_path / "demo"
+    r = subprocess.run([sys.executable, "-m", "s2r.demo", "--smoke", "--out", str(out)], capture_output=True,
+                       text=True, cwd=ROOT, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert "This is a DEMO run" in r.stdout and "s2r train --run-dir runs/full" in r.stdout
+    for f in ("preview/preview.png", "preview/params.json", "demos/demos.h5", "train/metrics.csv",
+              "train/checkpoints/latest.pt", "eval.json", "bundle/policy.pt", "bundle/policy.json", "sim.mcap",
+              "replay_sim/report.json", "replay_sim/report.md"):
+        assert (out / f).exists(), f
+    rep = json.loads((out / "replay_sim" / "report.json").read_text())
+    assert rep["frames"] > 0
