@@ -29,13 +29,14 @@ def write_log(path: Path, gb: float) -> tuple[int, int]:
     from s2r.deploy.ros2msgs import SCHEMAS, header
 
     rng = np.random.default_rng(0)
-    # a pool of distinct frames: textured (noise, so JPEGs weigh what camera frames weigh), moving blobs
+    # a pool of distinct frames: textured scenes with sensor noise, JPEG quality 90 -> ~70-90 kB, what a
+    # 640x480 robot camera stream weighs; moving blobs
     pool = []
     for k in range(64):
-        base = cv2.resize(rng.integers(0, 255, (60, 80, 3), dtype=np.uint8), (640, 480), interpolation=cv2.INTER_CUBIC)
-        img = cv2.add(base, rng.integers(0, 60, (480, 640, 3), dtype=np.uint8))
+        base = cv2.resize(rng.integers(0, 255, (30, 40, 3), dtype=np.uint8), (640, 480), interpolation=cv2.INTER_CUBIC)
+        img = cv2.add(base, rng.integers(0, 14, (480, 640, 3), dtype=np.uint8))
         cv2.circle(img, (100 + 7 * k, 240), 30, (30, 30, 220), -1)
-        ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 92])
+        ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])
         pool.append(jpg.tobytes())
     target = int(gb * 1e9)
     n, written = 0, 0
