@@ -48,6 +48,8 @@ def make_env(cfg: EnvConfig, render_mode: Optional[str] = None, **overrides) -> 
         render_backend="gpu" if cfg.sim_backend == "gpu" else "cpu",
         num_envs=cfg.num_envs_per_process,
         render_mode=render_mode,
+        # seedless (auto) resets draw their episode seed from the seeded main RNG: same seed, same rollouts
+        enhanced_determinism=True,
     )
     if cfg.control_mode == "pd_ee_waypoint":
         kwargs["waypoint_time"] = cfg.waypoint_time
