@@ -2,31 +2,22 @@
 
     previews -> scripted demos -> short training (demos, BC, PPO) -> evaluation -> export -> sim MCAP -> replay
 
-Everything lands under runs/demo/. The training here is a demo of the machinery, not the recipe: the full recipe
-is `s2r train --run-dir runs/full` (about an hour on 2 cores; see README).
+Each step is the `s2r` command a user would type (printed), run in its own process. Everything lands under
+runs/demo/. The training here is a demo of the machinery, not the recipe: the full recipe is
+`s2r train --run-dir runs/full` (see README).
 """
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "mcap"
-
-
-def step(n: int, total: int, title: str):
-    print(f"\n[{n}/{total}] {title}", flush=True)
-    return time.time()
-
-
-def done(t0: float, what: str) -> None:
-    print(f"      -> {what}  ({time.time() - t0:.0f} s)", flush=True)
-
 
 # (demo scale, smoke-test scale) of each step
 SCALE = {
@@ -35,79 +26,60 @@ SCALE = {
 }
 
 
+def s2r(*args: str, allow_fail: bool = False) -> dict:
+    """Run one `s2r` command; return the JSON it prints last."""
+    print("      $ s2r " + " ".join(args), flush=True)
+    r = subprocess.run([sys.executable, "-m", "s2r", *args], capture_output=True, text=True, cwd=ROOT)
+    if r.returncode != 0:
+        if allow_fail:
+            return {"error": r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit {r.returncode}"}
+        sys.stderr.write(r.stderr[-3000:])
+        raise SystemExit(f"demo: `s2r {args[0]}` failed (exit {r.returncode})")
+    lines = [ln for ln in r.stdout.strip().splitlines() if ln.startswith("{")]
+    return json.loads(lines[-1]) if lines else {}
+
+
 def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     k = 1 if smoke else 0
     n = {name: v[k] for name, v in SCALE.items()}
-    os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
-    os.makedirs(os.environ["XDG_RUNTIME_DIR"], exist_ok=True)
-    from s2r.demos import DemosConfig
-    from s2r.demos import run as demos
-    from s2r.deploy.replay import ReplayConfig
-    from s2r.deploy.replay import run as replay
-    from s2r.errors import UserError
-    from s2r.export import ExportConfig
-    from s2r.export import run as export
-    from s2r.preview import PreviewConfig
-    from s2r.preview import run as preview
-    from s2r.record import RecordConfig
-    from s2r.record import run as record
-    from s2r.train.config import EvalConfig, TrainConfig
-    from s2r.train.evaluate import run as evaluate
-    from s2r.train.ppo import run as train
-
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    T = 8
     start = time.time()
-    print("s2r demo: the pipeline end to end at a small scale (a few minutes). This is a DEMO run: its short "
-          "training shows the machinery, not the recipe's success rate.", flush=True)
-
-    t = step(1, T, "randomization previews (profile full)")
-    preview(PreviewConfig(out=out / "preview", num=n["preview"], seed=0, sheet_cols=5, sheet=not smoke,
-                          size=64 if smoke else 128))
-    done(t, f"{out / 'preview' / 'preview.png'}, {out / 'preview' / 'axes.png'}, tiles/, params.json")
-
-    t = step(2, T, "scripted-expert demonstrations (ManiSkill trajectory format)")
-    d = demos(DemosConfig(out=out / "demos", episodes=n["demos"], seed=0))
-    done(t, f"{d['h5']} + .json, expert success {d['success_rate']:.0%}")
-
-    t = step(3, T, "training: demos -> behaviour cloning -> PPO (scaled down)")
-    tr = train(TrainConfig(run_dir=out / "train", total_steps=n["train_steps"], demo_episodes=n["train_demos"],
-                           bc_epochs=n["bc_epochs"], num_steps=32 if smoke else 64, eval_episodes=n["eval"],
-                           eval_every=4, checkpoint_every=4, time_limit_min=10, tensorboard=not smoke))
-    ckpt = out / "train" / "checkpoints" / ("best.pt" if (out / "train" / "checkpoints" / "best.pt").exists() else "latest.pt")
-    done(t, f"{out / 'train'} (checkpoints/, metrics.csv, tb/), held-out success {tr['last_eval_success']:.0%}")
-
-    t = step(4, T, "evaluation on 20 held-out seeds")
-    ev = evaluate(EvalConfig(out=out / "eval.json", checkpoint=ckpt, episodes=n["eval"]))
-    done(t, f"{out / 'eval.json'}: success {ev['success_rate']:.0%}")
-
-    t = step(5, T, "export: TorchScript bundle (+ ONNX) with its metadata and sim reference")
-    ex = export(ExportConfig(checkpoint=ckpt, out=out / "bundle", format="onnx", reference_episodes=n["reference"]))
-    done(t, f"{out / 'bundle'} (policy.pt {ex['policy_pt_bytes'] / 1e6:.1f} MB, policy.json, sim_reference.npz, policy.onnx)")
-
-    t = step(6, T, "record a simulated wrist-camera log as ROS 2 MCAP")
-    rc = record(RecordConfig(out=out / "sim.mcap", episodes=n["record"], seed=100))
-    done(t, f"{rc['out']} ({rc['frames']} frames)")
-
-    t = step(7, T, "replay the sim log through the bundle: domain-gap report")
-    rp = replay(ReplayConfig(policy=out / "bundle", mcap=out / "sim.mcap", out=out / "replay_sim"))
-    done(t, f"{out / 'replay_sim' / 'report.md'} ({rp['frames']} frames)")
-
-    t = step(8, T, f"replay the real logs in {SHARED}")
+    print("s2r demo: the pipeline end to end at a small scale. This is a DEMO run: its short training shows the "
+          "machinery, not the recipe's success rate.", flush=True)
+    steps = [
+        ("randomization previews (profile full)", ["preview", "--out", str(out / "preview"), "--num", str(n["preview"]),
+                                                   "--sheet-cols", "5"] + (["--no-sheet", "--size", "64"] if smoke else [])),
+        ("scripted-expert demonstrations (ManiSkill trajectory format)",
+         ["demos", "--out", str(out / "demos"), "--episodes", str(n["demos"])]),
+        ("training: demos -> behaviour cloning -> PPO (scaled down)",
+         ["train", "--run-dir", str(out / "train"), "--total-steps", str(n["train_steps"]), "--demo-episodes",
+          str(n["train_demos"]), "--bc-epochs", str(n["bc_epochs"]), "--num-steps", "32" if smoke else "64",
+          "--eval-episodes", str(n["eval"]), "--eval-every", "4", "--checkpoint-every", "4", "--time-limit-min", "10"]),
+        ("evaluation on held-out seeds", ["eval", "--checkpoint", str(out / "train" / "checkpoints" / "latest.pt"),
+                                          "--episodes", str(n["eval"]), "--out", str(out / "eval.json")]),
+        ("export: TorchScript bundle (+ ONNX), metadata, sim reference",
+         ["export", "--checkpoint", str(out / "train" / "checkpoints" / "latest.pt"), "--out", str(out / "bundle"),
+          "--format", "onnx", "--reference-episodes", str(n["reference"])]),
+        ("record a simulated wrist-camera log as ROS 2 MCAP",
+         ["record", "--out", str(out / "sim.mcap"), "--episodes", str(n["record"]), "--seed", "100"]),
+        ("replay the sim log through the bundle: domain-gap report",
+         ["replay", "--policy", str(out / "bundle"), "--mcap", str(out / "sim.mcap"), "--out", str(out / "replay_sim")]),
+    ]
+    total = len(steps) + 1
+    for i, (title, args) in enumerate(steps, 1):
+        print(f"\n[{i}/{total}] {title}", flush=True)
+        t = time.time()
+        res = s2r(*args)
+        print(f"      -> {json.dumps(res)[:300]}  ({time.time() - t:.0f} s)", flush=True)
+    print(f"\n[{total}/{total}] replay the real logs in {SHARED}", flush=True)
     if SHARED.is_dir():
-        try:
-            rr = replay(ReplayConfig(policy=out / "bundle", mcap=SHARED, out=out / "replay_real"))
-            rep = json.loads((out / "replay_real" / "report.json").read_text())
-            for e in rep["errors"]:
-                print(f"      {Path(e['file']).name}: {e['error'].split(': ', 1)[-1]}")
-            done(t, f"{out / 'replay_real' / 'report.md'} ({rr['frames']} frames from {rr['files']} logs)")
-        except UserError as e:
-            print(f"      no real log could be evaluated: {e}")
+        res = s2r("replay", "--policy", str(out / "bundle"), "--mcap", str(SHARED), "--out", str(out / "replay_real"),
+                  allow_fail=True)
+        print(f"      -> {out / 'replay_real' / 'report.md'}: {json.dumps(res)[:300]}", flush=True)
     else:
         print(f"      {SHARED} is absent: skipped (bring your own log: s2r replay --policy ... --mcap FILE)")
-
     print(f"\ndemo finished in {(time.time() - start) / 60:.1f} min; results under {out}/")
     print("the full recipe: s2r train --run-dir runs/full   (then: s2r eval --checkpoint runs/full/checkpoints/best.pt "
           "--episodes 100 --seed 1000000 --out runs/full/eval.json)")

@@ -35,7 +35,8 @@ def main() -> None:
     subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(ckpt), "--episodes", str(args.episodes),
                     "--seed", "1000000", "--out", str(final)], check=True)
     ev = json.loads(final.read_text())
-    summary = json.loads((args.run_dir / "summary.json").read_text())
+    sp = args.run_dir / "summary.json"  # absent when the run was stopped early
+    summary = json.loads(sp.read_text()) if sp.exists() else dict(wall_time_min=float(rows[-1]["wall_time"]) / 60)
 
     import matplotlib
 

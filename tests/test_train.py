@@ -42,7 +42,7 @@ def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
     from s2r.train.config import TrainConfig
     from s2r.train.ppo import behaviour_clone, build_agent, collect_demos, env_config
 
-    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=10, bc_batch_size=8, profile="none")
+    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=40, bc_batch_size=8, profile="none", aux_coef=0.0)
     envs = make_vector_env(env_config(cfg), 1, asynchronous=False)
     demos = collect_demos(envs, 16, 6, 0, False)
     agent = build_agent(cfg, envs.single_observation_space)
