@@ -8,8 +8,6 @@ reconfiguration (``reconfigure_every`` episodes, see the object axis).
 
 from __future__ import annotations
 
-from typing import Any
-
 import cv2
 import numpy as np
 import sapien

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
 
@@ -272,7 +272,3 @@ def to_jsonable(x: Any) -> Any:
     if isinstance(x, (np.bool_,)):
         return bool(x)
     return x
-
-
-def sequence(x: Any, n: int) -> Sequence:
-    return list(x) if isinstance(x, (list, tuple, np.ndarray)) else [x] * n

@@ -182,7 +182,7 @@ def sim_reference(agent: ActorCritic, cfg: dict, episodes: int, seed: int, num_e
     from s2r.envs.vector import make_vector_env
     from s2r.train.common import image_input, to_torch
     from s2r.train.config import TrainConfig
-    from s2r.train.ppo import env_config, final_infos
+    from s2r.train.ppo import env_config
 
     tc = TrainConfig(**{k: v for k, v in cfg.items() if k in TrainConfig.__dataclass_fields__})
     envs = make_vector_env(env_config(tc), num_envs)

@@ -105,8 +105,6 @@ def run(cfg: RecordConfig) -> dict:
                 if step == cfg.max_episode_steps:
                     break
                 if policy is not None:
-                    from s2r.envs.wrappers import STATE_LAYOUT  # noqa: F401  (the state the bundle expects)
-
                     state = torch.cat([obs["agent"]["qpos"][0], obs["extra"]["tcp_pose"][0]]).cpu().numpy()
                     small = cv2.resize(rgb, (policy.image_shape[1], policy.image_shape[0]), interpolation=cv2.INTER_AREA)
                     a_ctrl = policy.act(small, state)[0]

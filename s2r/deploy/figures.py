@@ -19,6 +19,19 @@ def _plt():
     return plt
 
 
+def _save_grid(plt, fig, axes, row_labels, title: str, path: Path) -> str:
+    """Label the rows of an image grid, drop the ticks, title it and save it."""
+    for row, label in zip(axes, row_labels):
+        row[0].set_ylabel(label, fontsize=9)
+        for ax in row:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.suptitle(title, fontsize=9)
+    savefig(fig, path)
+    plt.close(fig)
+    return str(path)
+
+
 def frames_figure(samples, plan, sim_frames: np.ndarray, path: Path, topic: str) -> str:
     """Real frames (crop box drawn), the policy's input view of them, and simulated frames."""
     plt = _plt()
@@ -35,15 +48,8 @@ def frames_figure(samples, plan, sim_frames: np.ndarray, path: Path, topic: str)
             axes[1][j].imshow(view, interpolation="nearest")
         if j < len(sim_frames):
             axes[2][j].imshow(sim_frames[j], interpolation="nearest")
-    for row, label in zip(axes, ("real frame (crop)", "policy input (real)", "simulated (training DR)")):
-        row[0].set_ylabel(label, fontsize=9)
-        for ax in row:
-            ax.set_xticks([])
-            ax.set_yticks([])
-    fig.suptitle(f"{topic}: real frames beside simulated ones", fontsize=10)
-    savefig(fig, path)
-    plt.close(fig)
-    return str(path)
+    return _save_grid(plt, fig, axes, ("real frame (crop)", "policy input (real)", "simulated (training DR)"),
+                      f"{topic}: real frames beside simulated ones", path)
 
 
 def grad_cam(module, images: torch.Tensor, state: torch.Tensor, priv: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -81,15 +87,8 @@ def cam_figure(module, views: list, state: torch.Tensor, priv_mean: np.ndarray, 
         axes[1][j].imshow(ca[j], cmap="jet", alpha=0.5)
         axes[2][j].imshow(img, interpolation="nearest")
         axes[2][j].imshow(cc[j], cmap="jet", alpha=0.5)
-    for row, label in zip(axes, ("policy input", "actor Grad-CAM", "critic Grad-CAM")):
-        row[0].set_ylabel(label, fontsize=9)
-        for ax in row:
-            ax.set_xticks([])
-            ax.set_yticks([])
-    fig.suptitle(f"{topic}: where the networks look (critic's privileged inputs at their sim mean)", fontsize=9)
-    savefig(fig, path)
-    plt.close(fig)
-    return str(path)
+    return _save_grid(plt, fig, axes, ("policy input", "actor Grad-CAM", "critic Grad-CAM"),
+                      f"{topic}: where the networks look (critic's privileged inputs at their sim mean)", path)
 
 
 def ood_figure(t: np.ndarray, ood: np.ndarray, path: Path, topic: str) -> str:

@@ -26,7 +26,7 @@ from s2r.io import write_json, write_text
 
 from .adapt import CropPlan, adapt, plan_crop
 from .bundle import BundleError, Policy, load_policy
-from .decode import Decoded, UnsupportedEncoding, compressed_size_hint, decode, stamp_ns
+from .decode import UnsupportedEncoding, compressed_size_hint, decode, stamp_ns
 from .reader import LogError, camera_info, check_file, info_topic_for, iter_messages, scan
 
 ACTION_TOPIC = "/s2r/policy_action"
@@ -75,7 +75,6 @@ class TopicState:
     samples: list = field(default_factory=list)  # (original, adapted) for figures
     depth: list = field(default_factory=list)
     pending: list = field(default_factory=list)
-    logged_actions: dict = field(default_factory=dict)
     frame_kind: str = ""
 
 

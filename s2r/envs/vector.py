@@ -11,7 +11,6 @@ import os
 from functools import partial
 
 import gymnasium as gym
-import numpy as np
 
 from . import EnvConfig
 

@@ -11,7 +11,6 @@ Read top to bottom, like CleanRL's ppo_continuous_action.py; every hyper-paramet
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
