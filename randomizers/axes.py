@@ -140,9 +140,8 @@ class LightingRandomizer(Randomizer):
 
     def on_load_lighting(self, env):
         # Pre-made, switched by colour at reset; shadows are allocated now so toggling them costs no rebuild.
-        # The task's own lights give way to these (the shader holds few directional lights).
-        for c in _light_components(env):
-            c.entity.scene.remove_entity(c.entity)
+        # The task adds no lights of its own when this axis is on (the shader holds few directional lights);
+        # removing ManiSkill-made light entities here instead corrupted memory when the scene was destroyed.
         known = []  # keep the wrappers alive while comparing: pybind returns the same object for a live one
         self._lights = {k: [] for k in self.MAX}
         for kind, n in self.MAX.items():
@@ -168,6 +167,14 @@ class LightingRandomizer(Randomizer):
             light.shadow_near, light.shadow_far = -5.0, 5.0
             ent.add_component(light)
             self._shadow.append([ent, light, scene, False])
+
+    def on_clear(self, env):
+        # The shadow twin is ours, not ManiSkill's: left in a scene that is destroyed, freeing it later wrote
+        # into freed memory (heap corruption that surfaced as segfaults in h5py after a reconfiguration).
+        for ent, _, scene, added in getattr(self, "_shadow", []):
+            if added:
+                scene.remove_entity(ent)
+        self._shadow, self._lights = [], {}
 
     def sample(self, rng):
         r = self.ranges

@@ -140,6 +140,8 @@ class Randomizer:
     def on_load_scene(self, env, rng: np.random.Generator) -> None: ...
     def on_load_lighting(self, env) -> None: ...
     def on_scene_built(self, env) -> None: ...
+    def on_clear(self, env) -> None:
+        """Before the scene is destroyed (reconfiguration, close): let go of what was added to it."""
     def sample(self, rng: np.random.Generator) -> dict[str, Any]:
         return {}
     def apply(self, env, i: int, params: dict[str, Any]) -> None: ...
@@ -195,6 +197,10 @@ class RandomizerSet:
     def on_scene_built(self, env) -> None:
         for a in self.active():
             a.on_scene_built(env)
+
+    def on_clear(self, env) -> None:
+        for a in self.axes:
+            a.on_clear(env)
 
     def on_episode_start(self, env, env_idx) -> None:
         if not self.last:

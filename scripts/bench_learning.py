@@ -4,7 +4,8 @@
     python scripts/bench_learning.py --run-dir runs/recipe --no-train   # plots an existing run
 
 The curve is the trainer's periodic held-out evaluation (--eval-episodes of it, 20 by default); the final point
-is `s2r eval` of the best checkpoint on 100 held-out seeds. Writes docs/learning_curve.png and a JSON line.
+is `s2r eval` of the best checkpoint on 100 further held-out seeds (2,000,000 on: neither trained on nor used to
+pick the best checkpoint). Writes docs/learning_curve.png and a JSON line.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ def main() -> None:
     ap.add_argument("--run-dir", type=Path, default=ROOT / "runs" / "learning")
     ap.add_argument("--no-train", action="store_true")
     ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=2_000_000,
+                    help="first seed of the final evaluation: apart from the trainer's eval seeds, which chose best.pt")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
     args = ap.parse_args()
     if not args.no_train:
@@ -33,7 +36,7 @@ def main() -> None:
     ckpt = args.run_dir / "checkpoints" / "best.pt"
     final = args.run_dir / "eval_100.json"
     subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(ckpt), "--episodes", str(args.episodes),
-                    "--seed", "1000000", "--out", str(final)], check=True)
+                    "--seed", str(args.seed), "--out", str(final)], check=True)
     ev = json.loads(final.read_text())
     sp = args.run_dir / "summary.json"  # absent when the run was stopped early
     summary = json.loads(sp.read_text()) if sp.exists() else dict(wall_time_min=float(rows[-1]["wall_time"]) / 60)

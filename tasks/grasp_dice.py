@@ -131,10 +131,17 @@ class GraspDiceEnv(BaseEnv):
     def _load_agent(self, options: dict):
         super()._load_agent(options, sapien.Pose(p=[0, 0, self.table_height]))
 
+    def _clear(self):
+        if getattr(self, "randomizer", None) is not None and getattr(self, "scene", None) is not None:
+            self.randomizer.on_clear(self)
+        super()._clear()
+
     def _load_lighting(self, options: dict):
         self.scene.set_ambient_light([0.35, 0.35, 0.35])
-        self.scene.add_directional_light([0.3, 0.2, -1], [0.9, 0.9, 0.9], shadow=self.enable_shadow, shadow_scale=2,
-                                         shadow_map_size=1024)
+        lighting = self.randomizer.get("lighting") if self.randomizer is not None else None
+        if lighting is None or not lighting.enabled:  # else the randomizer's lights replace the task's
+            self.scene.add_directional_light([0.3, 0.2, -1], [0.9, 0.9, 0.9], shadow=self.enable_shadow,
+                                             shadow_scale=2, shadow_map_size=1024)
         if self.randomizer is not None:
             self.randomizer.on_load_lighting(self)
 

@@ -19,6 +19,8 @@ class TrainConfig:
     resume: bool = False
     """continue the run in run_dir from its last checkpoint (weights, optimizer, RNG, step, ADR)"""
     seed: int = 0
+    init_from: Optional[Path] = None
+    """start from this checkpoint's weights instead of behaviour cloning (demos are still collected for the BC term)"""
     total_steps: int = 100_000
     """environment decisions of PPO fine-tuning (all workers together; demos not counted)"""
     num_envs: int = 2
@@ -31,23 +33,31 @@ class TrainConfig:
     """randomization profile during demos, training and evaluation"""
     reward_mode: Literal["normalized_dense", "dense", "sparse", "seed"] = "normalized_dense"
     control_mode: str = "pd_ee_waypoint"
-    max_episode_steps: int = 8
+    max_episode_steps: int = 10
     """decisions per episode (the real robot had 5-16)"""
     waypoint_time: float = 0.5
     image_size: int = 64
     use_depth: bool = False
 
     # demonstrations and behaviour cloning
-    demo_episodes: int = 1500
+    demo_episodes: int = 2500
+    demo_noise: float = 0.1
+    """DART: in a share of the demo episodes (demo_noise_prob) the executed action is the expert's plus Gaussian
+    noise of this std (normalized units; 0.1 = 1.5 cm a waypoint), the label stays the expert's clean action, so
+    the demos also hold the recoveries from the small errors a cloned policy makes"""
+    demo_noise_prob: float = 0.5
     bc_epochs: int = 20
     bc_batch_size: int = 32
     """small batches: localizing a 5-pixel dice needs many gradient steps more than large batches"""
     bc_lr: float = 1e-3
     bc_coef: float = 1.0
     """weight of the BC term during PPO at its start; decays linearly to bc_coef_final"""
-    bc_coef_final: float = 1.0
+    bc_coef_final: float = 0.5
     relabel: bool = True
     """also clone the expert's action on the states the policy visits (DAgger-style; the labels are free in sim)"""
+    dagger_buffer: int = 60_000
+    """visited states (expert-relabelled) kept for the BC term beside the demos: DAgger's aggregate data set, so
+    each state the policy reached keeps teaching it, not only during its own update (0: the current rollout only)"""
     disturbance_prob: float = 0.2
     """teacher interventions: per episode, the expert acts with this probability (BC term only, not PPO); they
     keep successful grasps in the rollouts while the vision policy is still poor (DAgger's beta)"""
@@ -55,13 +65,18 @@ class TrainConfig:
     # PPO (CleanRL's continuous-action recipe)
     num_steps: int = 64
     """decisions per worker per rollout"""
-    learning_rate: float = 3e-4
+    learning_rate: float = 1e-4
+    """PPO phase (the BC warm start uses bc_lr); small, so fine-tuning refines the cloned policy, never erases it"""
     anneal_lr: bool = True
     gamma: float = 0.9
     gae_lambda: float = 0.95
     update_epochs: int = 4
     num_minibatches: int = 2
     norm_adv: bool = True
+    pg_coef: float = 0.1
+    """weight of PPO's clipped surrogate beside the BC term (bc_coef). With the small exploration noise a precise
+    grasp needs (std 0.1), the surrogate's gradient is ~1/std times the BC term's: at weight 1 its noise wiped
+    the cloned policy out within a few updates"""
     clip_coef: float = 0.2
     clip_vloss: bool = True
     ent_coef: float = 0.0

@@ -112,20 +112,27 @@ def context_targets(priv: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
     return torch.stack([visible.float(), grippable.float()], dim=1)
 
 
-def collect_demos(envs, agent_steps: int, episodes: int, seed: int, use_depth: bool) -> dict[str, np.ndarray]:
-    """Run the expert (privileged state) in the workers; keep what the actor sees and the expert's actions."""
+def collect_demos(envs, agent_steps: int, episodes: int, seed: int, use_depth: bool, noise: float = 0.0,
+                  noise_prob: float = 0.0) -> dict[str, np.ndarray]:
+    """Run the expert (privileged state) in the workers; keep what the actor sees and the expert's actions.
+    With ``noise``, a ``noise_prob`` share of the episodes executes noisy actions (DART); labels stay clean."""
     buf = {k: [] for k in ("rgb", "state", "priv", "expert", "visible") + (("depth",) if use_depth else ())}
     obs, info = envs.reset(seed=seed)
+    rng = np.random.default_rng([seed, 17])
+    noisy = rng.random(envs.num_envs) < noise_prob
     done_eps, wins = 0, 0
     bar = tqdm(total=episodes, desc="demos", unit="ep")
     visible = np.ones(envs.num_envs, bool)
     while done_eps < episodes:
         for k in buf:
             buf[k].append(visible.copy() if k == "visible" else obs[k].copy())
-        obs, _, term, trunc, info = envs.step(obs["expert"])
+        act = obs["expert"].copy()
+        act[:, :6] += noisy[:, None] * rng.normal(0.0, noise, (envs.num_envs, 6)).astype(np.float32)
+        obs, _, term, trunc, info = envs.step(np.clip(act, -1, 1))
         visible = np.asarray(info.get("dice_visible", np.ones(envs.num_envs, bool)), bool)
         done = term | trunc
-        for fi in final_infos(info, done):
+        for i, fi in zip(np.flatnonzero(done), final_infos(info, done)):
+            noisy[i] = rng.random() < noise_prob
             done_eps += 1
             wins += bool(fi.get("success", False))
             bar.update(1)
@@ -262,7 +269,8 @@ def run(cfg: TrainConfig) -> dict:
         with np.load(demo_path) as z:
             demos = {k: z[k] for k in z.files}
     else:
-        demos = collect_demos(envs, cfg.num_steps, cfg.demo_episodes, cfg.seed + 10_000, cfg.use_depth)
+        demos = collect_demos(envs, cfg.num_steps, cfg.demo_episodes, cfg.seed + 10_000, cfg.use_depth,
+                              cfg.demo_noise, cfg.demo_noise_prob)
         buf = __import__("io").BytesIO()
         np.savez(buf, **demos)
         write_bytes(demo_path, buf.getvalue())
@@ -281,7 +289,13 @@ def run(cfg: TrainConfig) -> dict:
         t_start = time.time()
         print(f"resumed {run_dir} at update {ckpt['update']} (step {global_step})")
     else:
-        bc_mse = behaviour_clone(agent, demos, cfg)
+        if cfg.init_from is not None:
+            if not Path(cfg.init_from).is_file():
+                raise UserError(f"--init-from {cfg.init_from}: no such checkpoint")
+            agent.load_state_dict(load_checkpoint(Path(cfg.init_from))["model"])
+            bc_mse = float(np.nan)
+        else:
+            bc_mse = behaviour_clone(agent, demos, cfg)
         bc_eval = evaluate(agent_policy(agent), envs, cfg.eval_episodes, cfg.eval_seed)
         print(f"behaviour cloning: demo mse {bc_mse:.4f}, held-out success {bc_eval['success_rate']:.2f}")
         write_json(run_dir / "bc_eval.json", dict(mse=bc_mse, **bc_eval))
@@ -303,6 +317,31 @@ def run(cfg: TrainConfig) -> dict:
                                                                       envs.single_observation_space.items()},
             eval_success_rate=last_eval))
 
+    # ---------------------------------------------------------------- DAgger's aggregate data set
+    # A ring of the last rollouts, relabelled by the expert; each rollout is also a file under dagger/, so a
+    # resumed run rebuilds the same ring (the update that wrote a file owns slot (update - 1) % slots).
+    agg_keys = [k for k in ("rgb", "state", "priv", "expert", "depth") if k in demo_t]
+    slots = cfg.dagger_buffer // batch_size if cfg.relabel else 0
+    agg = {k: torch.zeros((slots * batch_size,) + demo_t[k].shape[1:], dtype=demo_t[k].dtype) for k in agg_keys}
+    agg_dir = run_dir / "dagger"
+
+    def agg_put(u: int, chunk: dict[str, torch.Tensor]) -> None:
+        s0 = ((u - 1) % slots) * batch_size
+        for k in agg_keys:
+            agg[k][s0:s0 + batch_size] = chunk[k]
+
+    for u in range(max(1, start_update - slots), start_update):
+        f = agg_dir / f"{u:06d}.npz"
+        if slots and f.exists():
+            with np.load(f) as z:
+                agg_put(u, to_torch({k: z[k] for k in z.files}, keys=agg_keys))
+
+    def bc_batch(n: int, g: torch.Generator, filled: int) -> dict[str, torch.Tensor]:
+        """n samples from the demos and the aggregate set together, uniformly."""
+        i = torch.randint(0, n_demo + filled, (n,), generator=g)
+        d, a = i[i < n_demo], i[i >= n_demo] - n_demo
+        return {k: torch.cat([demo_t[k][d], agg[k][a]]) for k in agg_keys}
+
     # ---------------------------------------------------------------- PPO storage
     H = W = cfg.image_size
     T, N = cfg.num_steps, cfg.num_envs
@@ -318,6 +357,10 @@ def run(cfg: TrainConfig) -> dict:
 
     stop = StopFlag()
     last_eval = bc_eval["success_rate"] if ckpt is None else ckpt.get("eval_success_rate")
+    if ckpt is None:  # the behaviour-cloned policy is the first candidate for the best one
+        best = bc_eval["success_rate"]
+        checkpoint(0, "bc.pt")
+        checkpoint(0, "best.pt")
     bar = tqdm(range(start_update, num_updates + 1), desc="ppo", unit="update", initial=start_update - 1,
                total=num_updates)
     ret_acc, len_acc = np.zeros(N), np.zeros(N, int)
@@ -383,6 +426,14 @@ def run(cfg: TrainConfig) -> dict:
 
             # ---- PPO update (with the BC term on demos and relabelled visited states)
             b = {k: v.reshape((-1,) + v.shape[2:]) for k, v in st.items()}
+            filled = 0
+            if slots:
+                agg_put(update, b)
+                buf = __import__("io").BytesIO()
+                np.savez(buf, **{k: b[k].numpy() for k in agg_keys})
+                write_bytes(agg_dir / f"{update:06d}.npz", buf.getvalue())
+                (agg_dir / f"{update - slots:06d}.npz").unlink(missing_ok=True)
+                filled = min(update, slots) * batch_size
             b_actions, b_logprobs = actions.reshape(-1, agent.action_dim), logprobs.reshape(-1)
             b_adv, b_ret, b_val = advantages.reshape(-1), returns.reshape(-1), values.reshape(-1)
             b_learner = ~teacher.reshape(-1)
@@ -416,15 +467,14 @@ def run(cfg: TrainConfig) -> dict:
                         v_loss = 0.5 * ((newvalue - b_ret[mb]) ** 2).mean()
                     ent = entropy.mean()
                     # BC: demos always; visited states relabelled by the expert (and teacher steps) if asked
-                    di = torch.randint(0, n_demo, (minibatch_size // 2,), generator=g)
-                    bc = bc_loss(agent, {k: v[di] for k, v in demo_t.items()}, cfg.aux_coef)
+                    bc = bc_loss(agent, bc_batch(minibatch_size // 2, g, filled), cfg.aux_coef)
                     mean = agent.actor_mean(feat, mbo["state"])
                     if cfg.relabel:
                         bc = bc + F.mse_loss(mean, mbo["expert"].clamp(-1, 1))
                     elif (~b_learner[mb]).any():
                         sel = ~b_learner[mb]
                         bc = bc + F.mse_loss(mean[sel], mbo["expert"][sel].clamp(-1, 1))
-                    loss = pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + bc_coef * bc
+                    loss = cfg.pg_coef * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + bc_coef * bc
                     if cfg.aux_coef:
                         loss = loss + cfg.aux_coef * aux_loss(agent, feat, mbo["priv"])
                     ctx_loss = torch.zeros(())
