@@ -157,16 +157,19 @@ class LightingRandomizer(Randomizer):
                 self._lights[kind].append(new)  # one component per sub-scene
         # A shadow-casting light costs its shadow pass every frame on lavapipe, even switched off, so the one
         # that casts shadows is an entity added to the scene only in episodes that sample shadows.
-        self._shadow = []
-        for scene in env.scene.sub_scenes:
-            ent = sapien.Entity()
-            light = sapien.render.RenderDirectionalLightComponent()
-            light.shadow = True
-            light.shadow_map_size = 256
-            light.shadow_half_size = 0.6
-            light.shadow_near, light.shadow_far = -5.0, 5.0
-            ent.add_component(light)
-            self._shadow.append([ent, light, scene, False])
+        # A fresh entity each time: re-adding a removed light entity corrupted memory once the scene was rebuilt.
+        self._shadow = [[None, None, scene, False] for scene in env.scene.sub_scenes]
+
+    @staticmethod
+    def _shadow_entity():
+        ent = sapien.Entity()
+        light = sapien.render.RenderDirectionalLightComponent()
+        light.shadow = True
+        light.shadow_map_size = 256
+        light.shadow_half_size = 0.6
+        light.shadow_near, light.shadow_far = -5.0, 5.0
+        ent.add_component(light)
+        return ent, light
 
     def on_clear(self, env):
         # The shadow twin is ours, not ManiSkill's: left in a scene that is destroyed, freeing it later wrote
@@ -231,13 +234,15 @@ class LightingRandomizer(Randomizer):
         if light is None:
             if added:
                 scene.remove_entity(ent)
-                slot[3] = False
+                slot[:] = [None, None, scene, False]
             return
+        if not added:
+            ent, comp = self._shadow_entity()
         comp.set_color([c * light["intensity"] for c in light["color"]])
         ent.set_pose(sapien.Pose(q=_dir_quat(light["direction"])))
         if not added:
             scene.add_entity(ent)
-            slot[3] = True
+            slot[:] = [ent, comp, scene, True]
 
 
 def _light_components(env) -> list:

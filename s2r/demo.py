@@ -52,8 +52,7 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
         ("randomization previews (profile full)", ["preview", "--out", str(out / "preview"), "--num", str(n["preview"]),
                                                    "--sheet-cols", "5"] + (["--no-sheet", "--size", "64"] if smoke else [])),
         ("scripted-expert demonstrations (ManiSkill trajectory format)",
-         # profile light: with `full`, ManiSkill's RecordEpisode segfaults in h5py after ~20 episodes (open bug)
-         ["demos", "--out", str(out / "demos"), "--episodes", str(n["demos"]), "--profile", "light"]),
+         ["demos", "--out", str(out / "demos"), "--episodes", str(n["demos"])]),
         ("training: demos -> behaviour cloning -> PPO (scaled down)",
          ["train", "--run-dir", str(out / "train"), "--total-steps", str(n["train_steps"]), "--demo-episodes",
           str(n["train_demos"]), "--bc-epochs", str(n["bc_epochs"]), "--num-steps", "32" if smoke else "64",

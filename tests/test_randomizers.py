@@ -264,3 +264,16 @@ def test_auto_resets_draw_new_samples_and_seeds_repeat_the_sequence():
     b = [key(env.reset(seed=3)[1])] + [key(env.reset()[1]) for _ in range(3)]
     assert a == b and len(set(a)) == 4
     env.close()
+
+
+def test_demos_survive_reconfigurations_under_full(tmp_path):
+    """30 recorded episodes cross a reconfiguration (dice size, every 25). A shadow light entity that was
+    removed and re-added to a scene that was then rebuilt corrupted the heap: h5py segfaulted on close."""
+    r = run_cli("demos", "--out", str(tmp_path), "--episodes", "30", "--seed", "0", timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    meta = json.loads((tmp_path / "demos.json").read_text())
+    assert len(meta["episodes"]) == 30
+    import h5py
+
+    with h5py.File(tmp_path / "demos.h5") as f:
+        assert len(f.keys()) == 30 and f["traj_29/obs/sensor_data/hand_camera/rgb"].shape[1:] == (64, 64, 3)
