@@ -117,6 +117,14 @@ def test_resume_after_kill9_completes_the_budget_without_repeats(tmp_path):
     steps = [int(r["global_step"]) for r in read_metrics(d)]
     assert steps == list(range(0, 161, 32)), steps
     assert torch.load(ckpt, weights_only=False)["global_step"] == 160
+    assert len(list((d / "dagger").glob("*.npz"))) == 5  # the aggregate set's chunks, one per update
+    # exactly as the uninterrupted run: same losses in every row (weights, optimizer, RNG, aggregate set restored)
+    ref = tmp_path / "ref"
+    r = run_cli("train", "--run-dir", str(ref), *[a for a in args[6:]], timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for a, b in zip(read_metrics(d)[1:], read_metrics(ref)[1:]):
+        for k in ("episode_return", "policy_loss", "value_loss", "bc_loss"):
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), (a["update"], k)
 
 
 def test_train_refuses_bad_input_in_one_line(tmp_path):
