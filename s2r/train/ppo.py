@@ -144,21 +144,28 @@ def collect_demos(envs, agent_steps: int, episodes: int, seed: int, use_depth: b
 AUX_SCALE = 10.0  # tcp->dice in decimetres: targets of order one
 
 
-def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor) -> torch.Tensor:
-    """Regress the dice's position relative to the tcp from the image features (privileged label)."""
-    return F.mse_loss(agent.aux(feat), priv[:, 7:10] * AUX_SCALE)
+def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor,
+             visible: torch.Tensor | None = None) -> torch.Tensor:
+    """Regress the dice's position relative to the tcp from the image features (privileged label), on the frames
+    that show the dice: where it is out of view the target is unknowable from the image, and regressing it
+    anyway (large, random targets) pulled the encoder apart once the policy's own wanderings were in the data."""
+    err = (agent.aux(feat) - priv[:, 7:10] * AUX_SCALE).pow(2).mean(1)
+    if visible is None:
+        return err.mean()
+    m = visible.float()
+    return (err * m).sum() / m.sum().clamp(min=1)
 
 
 def bc_loss(agent: ActorCritic, batch: dict[str, torch.Tensor], aux_coef: float = 0.0) -> torch.Tensor:
     feat = agent.features(image_input(batch))
     loss = F.mse_loss(agent.actor_mean(feat, batch["state"]), batch["expert"].clamp(-1, 1))
-    return loss + aux_coef * aux_loss(agent, feat, batch["priv"]) if aux_coef else loss
+    return loss + aux_coef * aux_loss(agent, feat, batch["priv"], batch.get("visible")) if aux_coef else loss
 
 
 def behaviour_clone(agent: ActorCritic, demos: dict[str, np.ndarray], cfg: TrainConfig) -> float:
     opt = torch.optim.Adam(agent.parameters(), lr=cfg.bc_lr)
     n = len(demos["state"])
-    data = to_torch(demos)
+    data = to_torch(demos, keys=tuple(demos))
     g = torch.Generator().manual_seed(cfg.seed)
     bs = min(cfg.bc_batch_size, n)
     steps = cfg.bc_epochs * max(1, n // bs)
@@ -274,7 +281,7 @@ def run(cfg: TrainConfig) -> dict:
         buf = __import__("io").BytesIO()
         np.savez(buf, **demos)
         write_bytes(demo_path, buf.getvalue())
-    demo_t = to_torch(demos)
+    demo_t = to_torch(demos, keys=tuple(demos))
     n_demo = len(demos["state"])
     start_update, global_step, best, wall_offset = 1, 0, -1.0, 0.0
     if ckpt is not None:
@@ -320,7 +327,7 @@ def run(cfg: TrainConfig) -> dict:
     # ---------------------------------------------------------------- DAgger's aggregate data set
     # A ring of the last rollouts, relabelled by the expert; each rollout is also a file under dagger/, so a
     # resumed run rebuilds the same ring (the update that wrote a file owns slot (update - 1) % slots).
-    agg_keys = [k for k in ("rgb", "state", "priv", "expert", "depth") if k in demo_t]
+    agg_keys = [k for k in ("rgb", "state", "priv", "expert", "depth", "visible") if k in demo_t]
     slots = cfg.dagger_buffer // batch_size if cfg.relabel else 0
     agg = {k: torch.zeros((slots * batch_size,) + demo_t[k].shape[1:], dtype=demo_t[k].dtype) for k in agg_keys}
     agg_dir = run_dir / "dagger"
@@ -426,6 +433,7 @@ def run(cfg: TrainConfig) -> dict:
 
             # ---- PPO update (with the BC term on demos and relabelled visited states)
             b = {k: v.reshape((-1,) + v.shape[2:]) for k, v in st.items()}
+            b["visible"] = visible.reshape(-1)
             filled = 0
             if slots:
                 agg_put(update, b)
@@ -476,7 +484,7 @@ def run(cfg: TrainConfig) -> dict:
                         bc = bc + F.mse_loss(mean[sel], mbo["expert"][sel].clamp(-1, 1))
                     loss = cfg.pg_coef * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + bc_coef * bc
                     if cfg.aux_coef:
-                        loss = loss + cfg.aux_coef * aux_loss(agent, feat, mbo["priv"])
+                        loss = loss + cfg.aux_coef * aux_loss(agent, feat, mbo["priv"], mbo["visible"])
                     ctx_loss = torch.zeros(())
                     if agent.context is not None:
                         target = context_targets(mbo["priv"], b_visible[mb])
