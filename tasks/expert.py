@@ -35,7 +35,9 @@ class DiceExpert:
         self.rot_bound = float(abs(np.max(np.abs(arm.rot_lower))))
         self.waypoint = mode == "pd_ee_waypoint"
         self.pre_height, self.lift_to = pre_height, lift_to
-        self.look, self.align_yaw = look, align_yaw
+        # the look pose is for a learner deciding from one image a waypoint; at 20 Hz the expert servos on the
+        # state and goes straight down (a slide would take several steps, half of them out of view)
+        self.look, self.align_yaw = look and self.waypoint, align_yaw
         self.search_height = 0.24  # the start pose's height above the dice: the whole spawn region in view
         # Per-decision reach: a waypoint is tracked to its end; a 20 Hz delta step moves part of the way.
         self.gain = 1.0 if self.waypoint else gain
@@ -104,7 +106,7 @@ class DiceExpert:
         target[failed] = torch.stack([p[:, 0], p[:, 1], d[:, 2] + self.pre_height], 1)[failed]
         # lost: the dice is out of the camera's view (and not under the fingers): rise straight up until the
         # view is wide enough to find it again -- what a policy that sees no dice can do, too
-        lost = ~env.dice_in_camera() & ~(holding | closing | at_grasp | sliding | failed)
+        lost = ~env.dice_in_camera() & ~(holding | closing | at_grasp | sliding | failed) & self.look
         target[lost] = torch.stack([p[:, 0], p[:, 1], d[:, 2] + self.search_height], 1)[lost]
         grip[lost] = 1.0
 
