@@ -40,6 +40,14 @@ def write_text(path: str | Path, text: str) -> Path:
     return atomic_write(path, lambda p: p.write_text(text))
 
 
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
+    """Uncompressed .npz, atomically (demos, the DAgger set's chunks)."""
+    def write(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savez(f, **arrays)
+    return atomic_write(path, write)
+
+
 def _default(o: Any):
     if isinstance(o, np.ndarray):
         return o.tolist()

@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from s2r.progress import tqdm
 
 from s2r.errors import UserError
-from s2r.io import write_bytes, write_json
+from s2r.io import write_json, write_npz
 from s2r.models import ActorCritic
 from s2r.train.common import (MetricsLog, StopFlag, image_input, load_checkpoint, rng_state, save_checkpoint,
                               seed_everything, set_rng_state, to_torch)
@@ -278,9 +278,7 @@ def run(cfg: TrainConfig) -> dict:
     else:
         demos = collect_demos(envs, cfg.num_steps, cfg.demo_episodes, cfg.seed + 10_000, cfg.use_depth,
                               cfg.demo_noise, cfg.demo_noise_prob)
-        buf = __import__("io").BytesIO()
-        np.savez(buf, **demos)
-        write_bytes(demo_path, buf.getvalue())
+        write_npz(demo_path, demos)
     demo_t = to_torch(demos, keys=tuple(demos))
     n_demo = len(demos["state"])
     start_update, global_step, best, wall_offset = 1, 0, -1.0, 0.0
@@ -437,9 +435,7 @@ def run(cfg: TrainConfig) -> dict:
             filled = 0
             if slots:
                 agg_put(update, b)
-                buf = __import__("io").BytesIO()
-                np.savez(buf, **{k: b[k].numpy() for k in agg_keys})
-                write_bytes(agg_dir / f"{update:06d}.npz", buf.getvalue())
+                write_npz(agg_dir / f"{update:06d}.npz", {k: b[k].numpy() for k in agg_keys})
                 (agg_dir / f"{update - slots:06d}.npz").unlink(missing_ok=True)
                 filled = min(update, slots) * batch_size
             b_actions, b_logprobs = actions.reshape(-1, agent.action_dim), logprobs.reshape(-1)
