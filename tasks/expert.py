@@ -65,7 +65,6 @@ class DiceExpert:
         if not self.align_yaw:
             delta = torch.zeros_like(delta)
         yaw_target = yaw_now + delta
-        yaw_err = delta.abs()
         # where the camera looks from, beside the tcp (the look pose puts it over the dice)
         cam_off = (env.agent.camera_link.pose.p - p)[:, :2] if self.look else torch.zeros_like(p[:, :2])
 
