@@ -47,6 +47,7 @@ class DeployPolicy(nn.Module):
         self.preprocess = agent.preprocess
         self.encoder = agent.encoder
         self.actor = agent.actor
+        self.heading = agent.heading
         self.critic = agent.critic
         self.asymmetric_critic = agent.asymmetric_critic
         self.register_buffer("log_std", agent.log_std.detach().clone())
@@ -66,7 +67,7 @@ class DeployPolicy(nn.Module):
     @torch.jit.export
     def head(self, maps: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Normalized mean action from feature maps (lets a tool take gradients at the maps: CAMs)."""
-        return self.actor(torch.cat([self.encoder.pool(maps), state], dim=1))
+        return self.heading.rotate(self.actor(torch.cat([self.encoder.pool(maps), state], dim=1)), state)
 
     @torch.jit.export
     def normalized(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:

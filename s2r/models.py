@@ -56,20 +56,23 @@ class Encoder(nn.Module):
     """A small ResNet ending in global average pooling (the seed's backbone shape).
 
     A grasp needs to know *where* the dice is, which plain average pooling throws away. Two things keep it:
-    coordinate channels on the input (CoordConv), and pooling the last maps also weighted by the pixel
-    coordinates (the average of M, M*x and M*y: first moments, a soft keypoint per channel).
+    coordinate channels on the input (CoordConv), and, beside the average of each last map, where that map's
+    mass lies: ``pool="keypoints"`` (default) a spatial soft-argmax per channel (x, y of softmax(map); Levine et
+    al.'s deep spatial autoencoders), ``"moments"`` the averages of map*x and map*y, ``"avg"`` nothing more.
     """
 
-    def __init__(self, in_channels: int = 3, widths: tuple[int, ...] = (16, 32, 64), moments: bool = True):
+    def __init__(self, in_channels: int = 3, widths: tuple[int, ...] = (16, 32, 64), pool: str = "keypoints"):
         super().__init__()
+        if pool not in ("keypoints", "moments", "avg"):
+            raise ValueError(f"Encoder pool {pool!r}: use keypoints, moments or avg")
         layers: list[nn.Module] = [nn.Conv2d(in_channels + 2, widths[0], 3, stride=2, padding=1)]
         c = widths[0]
         for w in widths[1:]:
             layers += [nn.Conv2d(c, w, 3, stride=2, padding=1), ResBlock(w)]
             c = w
         self.body = nn.Sequential(*layers)
-        self.moments = moments
-        self.out_dim = c * (3 if moments else 1)
+        self.pool_mode = pool
+        self.out_dim = c * (1 if pool == "avg" else 3)
 
     def feature_maps(self, x: torch.Tensor) -> torch.Tensor:
         b, _, h, w = x.shape
@@ -78,13 +81,17 @@ class Encoder(nn.Module):
         return F.relu(self.body(torch.cat([x, ys, xs], dim=1)))
 
     def pool(self, maps: torch.Tensor) -> torch.Tensor:
-        """Global average pooling of the maps (and, with moments, of the maps times x and y)."""
-        if not self.moments:
-            return maps.mean(dim=(2, 3))
+        """Global average pooling of the maps, and where each map's mass lies (see the class)."""
+        avg = maps.mean(dim=(2, 3))
+        if self.pool_mode == "avg":
+            return avg
         b, c, h, w = maps.shape
         ys = torch.linspace(-1.0, 1.0, h, device=maps.device, dtype=maps.dtype).view(1, 1, h, 1)
         xs = torch.linspace(-1.0, 1.0, w, device=maps.device, dtype=maps.dtype).view(1, 1, 1, w)
-        return torch.cat([maps.mean(dim=(2, 3)), (maps * xs).mean(dim=(2, 3)), (maps * ys).mean(dim=(2, 3))], dim=1)
+        if self.pool_mode == "moments":
+            return torch.cat([avg, (maps * xs).mean(dim=(2, 3)), (maps * ys).mean(dim=(2, 3))], dim=1)
+        att = torch.softmax(maps.flatten(2), dim=2).view(b, c, h, w)
+        return torch.cat([avg, (att * xs).sum(dim=(2, 3)), (att * ys).sum(dim=(2, 3))], dim=1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.pool(self.feature_maps(x))
@@ -100,6 +107,38 @@ def mlp(inp: int, hidden: int, out: int, layers: int = 2) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+class HeadingFrame(nn.Module):
+    """Horizontal vectors between the root frame and the tcp's *heading* frame (turned about world z with the tcp).
+
+    The wrist camera turns with the gripper's yaw (up to 45 degrees as it squares to the dice), so an offset seen in
+    the image is an offset in the heading frame: the actor predicts its position action there and this fixed
+    rotation, from the tcp quaternion in the proprioception, turns it into the controller's root frame. Without
+    it the network itself had to multiply image offsets by the yaw's cosine and sine, and cloned policies missed
+    by centimetres.
+    """
+
+    def __init__(self, quat_index: int = -1):
+        super().__init__()
+        self.quat_index = quat_index  # where (qw, qx, qy, qz) of the tcp starts in the state; -1: off (identity)
+
+    def cos_sin(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        i = self.quat_index
+        w, x, y, z = state[:, i], state[:, i + 1], state[:, i + 2], state[:, i + 3]
+        c, s = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)  # the tcp x axis in world: R[0, 0], R[1, 0]
+        n = torch.sqrt(c * c + s * s).clamp(min=1e-6)
+        return c / n, s / n
+
+    def rotate(self, v: torch.Tensor, state: torch.Tensor, inverse: bool = False) -> torch.Tensor:
+        """v [B, >=2]: its first two components turned by the heading (to root), or back (inverse)."""
+        if self.quat_index < 0:
+            return v
+        c, s = self.cos_sin(state)
+        if inverse:
+            s = -s
+        x, y = v[:, 0], v[:, 1]
+        return torch.cat([torch.stack([c * x - s * y, s * x + c * y], dim=1), v[:, 2:]], dim=1)
+
+
 class ActorCritic(nn.Module):
     """Vision actor (image + proprioception) and a critic that may also see privileged state (asymmetric).
 
@@ -108,10 +147,10 @@ class ActorCritic(nn.Module):
 
     def __init__(self, state_dim: int, action_dim: int, priv_dim: int, image_size: int = 64, channels: int = 3,
                  hidden: int = 256, asymmetric_critic: bool = True, context_head: bool = False,
-                 log_std_init: float = -2.3):
+                 log_std_init: float = -2.3, heading_index: int = -1, pool: str = "keypoints"):
         super().__init__()
         self.preprocess = Preprocess(image_size, channels)
-        self.encoder = Encoder(channels)
+        self.encoder = Encoder(channels, pool=pool)
         f = self.encoder.out_dim
         self.actor = mlp(f + state_dim, hidden, action_dim)
         self.log_std = nn.Parameter(torch.full((action_dim,), log_std_init))
@@ -121,14 +160,16 @@ class ActorCritic(nn.Module):
         self.context = nn.Linear(f, 2) if context_head else None
         # auxiliary head: where the dice is relative to the tcp (a privileged label in training only); it
         # teaches the encoder to localize the dice far faster than the action loss alone
-        self.aux = nn.Linear(f, 3)
+        self.aux = nn.Linear(f, 3)  # in the heading frame, as the camera sees it
+        self.heading = HeadingFrame(heading_index)
         self.state_dim, self.action_dim, self.priv_dim = state_dim, action_dim, priv_dim
 
     def features(self, image: torch.Tensor) -> torch.Tensor:
         return self.encoder(self.preprocess(image))
 
     def actor_mean(self, feat: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        return self.actor(torch.cat([feat, state], dim=1))
+        """Normalized mean action in the controller's (root) frame; the network's own output is in the heading frame."""
+        return self.heading.rotate(self.actor(torch.cat([feat, state], dim=1)), state)
 
     def value(self, feat: torch.Tensor, state: torch.Tensor, priv: Optional[torch.Tensor]) -> torch.Tensor:
         parts = [feat.detach(), state]

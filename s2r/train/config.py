@@ -91,6 +91,12 @@ class TrainConfig:
     context_head: bool = False
     """predict objectness and grippability from the image (loss weight context_coef)"""
     context_coef: float = 0.1
+    encoder_pool: Literal["keypoints", "moments", "avg"] = "keypoints"
+    """the encoder's pooling: global average of its last maps plus per-map soft-argmax keypoints (or first
+    moments, or the average alone)"""
+    heading_frame: bool = True
+    """the actor's position action (and the auxiliary target) in the tcp's heading frame, turned into the root
+    frame from the proprioception's tcp quaternion (the camera turns with the gripper's yaw)"""
     aux_coef: float = 1.0
     """auxiliary loss: regress the dice's position relative to the tcp from the image (privileged label)"""
 

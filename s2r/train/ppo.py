@@ -25,6 +25,7 @@ from s2r.io import write_json, write_npz
 from s2r.models import ActorCritic
 from s2r.train.common import (MetricsLog, StopFlag, image_input, load_checkpoint, rng_state, save_checkpoint,
                               seed_everything, set_rng_state, to_torch)
+from s2r.envs.wrappers import STATE_LAYOUT
 from s2r.train.config import TrainConfig, to_dict
 
 METRICS = ["global_step", "update", "wall_time", "sps", "rollout_sps", "eval_time", "success_rate", "episode_return",
@@ -50,7 +51,8 @@ def build_agent(cfg: TrainConfig, obs_space) -> ActorCritic:
     return ActorCritic(
         state_dim=obs_space["state"].shape[-1], action_dim=obs_space["expert"].shape[-1],
         priv_dim=obs_space["priv"].shape[-1], image_size=cfg.image_size, channels=4 if cfg.use_depth else 3,
-        asymmetric_critic=cfg.asymmetric_critic, context_head=cfg.context_head, log_std_init=cfg.log_std_init)
+        asymmetric_critic=cfg.asymmetric_critic, context_head=cfg.context_head, log_std_init=cfg.log_std_init,
+        heading_index=STATE_LAYOUT.index("tcp_pose.qw") if cfg.heading_frame else -1, pool=cfg.encoder_pool)
 
 
 def compute_gae(rewards, values, dones, next_value, next_done, gamma: float, lam: float):
@@ -144,12 +146,14 @@ def collect_demos(envs, agent_steps: int, episodes: int, seed: int, use_depth: b
 AUX_SCALE = 10.0  # tcp->dice in decimetres: targets of order one
 
 
-def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor,
+def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor, state: torch.Tensor,
              visible: torch.Tensor | None = None) -> torch.Tensor:
     """Regress the dice's position relative to the tcp from the image features (privileged label), on the frames
     that show the dice: where it is out of view the target is unknowable from the image, and regressing it
-    anyway (large, random targets) pulled the encoder apart once the policy's own wanderings were in the data."""
-    err = (agent.aux(feat) - priv[:, 7:10] * AUX_SCALE).pow(2).mean(1)
+    anyway (large, random targets) pulled the encoder apart once the policy's own wanderings were in the data.
+    The target is in the heading frame (the camera's), what the image shows."""
+    target = agent.heading.rotate(priv[:, 7:10], state, inverse=True) * AUX_SCALE
+    err = (agent.aux(feat) - target).pow(2).mean(1)
     if visible is None:
         return err.mean()
     m = visible.float()
@@ -159,7 +163,7 @@ def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor,
 def bc_loss(agent: ActorCritic, batch: dict[str, torch.Tensor], aux_coef: float = 0.0) -> torch.Tensor:
     feat = agent.features(image_input(batch))
     loss = F.mse_loss(agent.actor_mean(feat, batch["state"]), batch["expert"].clamp(-1, 1))
-    return loss + aux_coef * aux_loss(agent, feat, batch["priv"], batch.get("visible")) if aux_coef else loss
+    return loss + aux_coef * aux_loss(agent, feat, batch["priv"], batch["state"], batch.get("visible")) if aux_coef else loss
 
 
 def behaviour_clone(agent: ActorCritic, demos: dict[str, np.ndarray], cfg: TrainConfig) -> float:
@@ -480,7 +484,7 @@ def run(cfg: TrainConfig) -> dict:
                         bc = bc + F.mse_loss(mean[sel], mbo["expert"][sel].clamp(-1, 1))
                     loss = cfg.pg_coef * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + bc_coef * bc
                     if cfg.aux_coef:
-                        loss = loss + cfg.aux_coef * aux_loss(agent, feat, mbo["priv"], mbo["visible"])
+                        loss = loss + cfg.aux_coef * aux_loss(agent, feat, mbo["priv"], mbo["state"], mbo["visible"])
                     ctx_loss = torch.zeros(())
                     if agent.context is not None:
                         target = context_targets(mbo["priv"], b_visible[mb])
