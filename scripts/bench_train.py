@@ -3,8 +3,10 @@ ManiSkill PickCube-v1 rgb rollouts through the same vector env, in one run.
 
     python scripts/bench_train.py [--updates 6]
 
-"Rollouts alone" steps the workers with random actions; "training loop" is s2r train's PPO loop (policy
-forward, rollout, GAE, update; evaluation excluded), from its metrics.csv. Both GraspDice-v1 in waypoint mode
+"Rollouts alone" steps the workers with the scripted expert's actions, so its episodes have the training's
+shape (successes end them early: resets, and the randomizers' reconfiguration every 25 episodes, count as they
+do in training; random actions would run every episode to its time limit); "training loop" is s2r train's PPO
+loop (policy forward, rollout, GAE, update; evaluation excluded), from its metrics.csv. Both GraspDice-v1 in waypoint mode
 (the recipe's: one decision = one 0.5 s waypoint, 50 physics steps) at 64x64 rgb under the full profile.
 """
 
@@ -21,15 +23,19 @@ import gymnasium as gym
 import numpy as np
 
 
-def rollout_sps(make_venv, steps: int) -> float:
+def rollout_sps(make_venv, steps: int, expert: bool = False) -> float:
     venv = make_venv()
-    venv.reset(seed=0)
+    obs, _ = venv.reset(seed=0)
     venv.action_space.seed(0)
+
+    def act(obs):
+        return obs["expert"] if expert else venv.action_space.sample()
+
     for _ in range(5):
-        venv.step(venv.action_space.sample())
+        obs, *_ = venv.step(act(obs))
     t = time.perf_counter()
     for _ in range(steps):
-        venv.step(venv.action_space.sample())
+        obs, *_ = venv.step(act(obs))
     dt = time.perf_counter() - t
     n = venv.num_envs
     venv.close()
@@ -70,18 +76,20 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--updates", type=int, default=6)
-    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=400, help="vector steps of the rollouts alone (>= 2 reconfigurations)")
     args = ap.parse_args()
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
         for k in (1, 2):
-            ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps)
+            ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps, expert=True)
+            ro_random = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps // 4)
             loop, loop_rollout = training_sps(k, args.updates, Path(tmp))
-            pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 2)
-            res[k] = dict(rollout_only=ro, training_loop=loop, rollout_inside_loop=loop_rollout,
-                          loop_over_rollout=loop / ro, pickcube_rollout=pc)
-            print(f"K={k}: rollouts alone {ro:6.1f} steps/s | training loop {loop:6.1f} steps/s "
-                  f"({loop / ro:.0%} of rollouts alone) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
+            pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 8)
+            res[k] = dict(rollout_only=ro, rollout_only_random_actions=ro_random, training_loop=loop,
+                          rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro, pickcube_rollout=pc)
+            print(f"K={k}: rollouts alone {ro:6.1f} steps/s (random actions, every episode to its limit: "
+                  f"{ro_random:.1f}) | training loop {loop:6.1f} steps/s ({loop / ro:.0%} of rollouts alone; rollouts "
+                  f"inside it {loop_rollout:.1f}) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
     print(json.dumps(res))
 
 

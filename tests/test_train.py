@@ -36,6 +36,43 @@ def test_clipped_objective_against_hand_computed_values():
     assert clipped_surrogate(ratio, adv, 0.2, torch.tensor([1.0, 1.0, 0.0])).item() == pytest.approx(0.25)
 
 
+def test_heading_frame_turns_the_actor_output_with_the_tcp_yaw():
+    """The actor's position action is in the tcp's heading frame: at yaw 90 degrees its x is the root's y."""
+    import math
+
+    from transforms3d.euler import euler2quat
+
+    from s2r.envs.wrappers import STATE_LAYOUT
+    from s2r.models import HeadingFrame
+
+    i = STATE_LAYOUT.index("tcp_pose.qw")
+    h = HeadingFrame(i)
+    state = torch.zeros(2, len(STATE_LAYOUT))
+    for k, yaw in enumerate((0.0, math.pi / 2)):  # tcp pointing down (x turned by pi), then turned about world z
+        state[k, i:i + 4] = torch.tensor(euler2quat(math.pi, 0.0, yaw, "sxyz"), dtype=torch.float32)
+    v = torch.tensor([[1.0, 0.0, 0.5, 0.3], [1.0, 0.0, 0.5, 0.3]])
+    out = h.rotate(v, state)
+    assert out[0].tolist() == pytest.approx([1.0, 0.0, 0.5, 0.3], abs=1e-6)
+    assert out[1].tolist() == pytest.approx([0.0, 1.0, 0.5, 0.3], abs=1e-6)
+    assert torch.allclose(h.rotate(out, state, inverse=True), v, atol=1e-6)
+    assert HeadingFrame(-1).rotate(v, state).tolist() == v.tolist()  # off: identity
+
+
+def test_keypoint_pooling_finds_a_peak():
+    from s2r.models import Encoder
+
+    enc = Encoder(pool="keypoints")
+    maps = torch.zeros(1, 2, 8, 8)
+    maps[0, 0, 1, 6] = 30.0  # row 1 (y near -1), column 6 (x near +1)
+    maps[0, 1, 7, 0] = 30.0
+    kp = enc.pool(maps)[0]
+    c = maps.shape[1]
+    xs, ys = kp[c:2 * c], kp[2 * c:]
+    lin = torch.linspace(-1, 1, 8)
+    assert xs.tolist() == pytest.approx([lin[6].item(), lin[0].item()], abs=1e-3)
+    assert ys.tolist() == pytest.approx([lin[1].item(), lin[7].item()], abs=1e-3)
+
+
 def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
     from s2r.envs.vector import make_vector_env
     from s2r.train.common import image_input, to_torch
