@@ -21,7 +21,7 @@ import torch.nn as nn
 import s2r
 from s2r.deploy.bundle import SCHEMA, sha256
 from s2r.io import write_bytes, write_json
-from s2r.models import ActorCritic
+from s2r.models import ActorCritic, decide
 
 
 @dataclass
@@ -71,8 +71,9 @@ class DeployPolicy(nn.Module):
 
     @torch.jit.export
     def normalized(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """Deterministic action in [-1, 1] per dimension (what the simulator's controller takes)."""
-        return self.head(self.feature_maps(image), state).clamp(-1.0, 1.0)
+        """Deterministic action in [-1, 1] per dimension (what the simulator's controller takes); the gripper is
+        +1 (open) or -1 (close)."""
+        return decide(self.head(self.feature_maps(image), state))
 
     def to_controller(self, a: torch.Tensor) -> torch.Tensor:
         rot = a[:, 3:6]

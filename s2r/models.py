@@ -139,6 +139,17 @@ class HeadingFrame(nn.Module):
         return torch.cat([torch.stack([c * x - s * y, s * x + c * y], dim=1), v[:, 2:]], dim=1)
 
 
+def decide(mean: torch.Tensor) -> torch.Tensor:
+    """The deterministic action: the mean clipped to [-1, 1], the gripper (last) a decision, +1 open or -1 close.
+
+    BC regresses the gripper to labels of +1 and -1; where the image leaves it unsure the mean lies in between,
+    a half-closed grip that holds nothing. Training samples keep the continuous value (PPO's log-probabilities).
+    """
+    a = mean.clamp(-1.0, 1.0)
+    g = a[:, -1:]
+    return torch.cat([a[:, :-1], torch.where(g >= 0, torch.ones_like(g), -torch.ones_like(g))], dim=1)
+
+
 class ActorCritic(nn.Module):
     """Vision actor (image + proprioception) and a critic that may also see privileged state (asymmetric).
 
@@ -183,5 +194,5 @@ class ActorCritic(nn.Module):
         return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
 
     def forward(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """Deterministic action."""
-        return self.actor_mean(self.features(image), state).clamp(-1.0, 1.0)
+        """Deterministic action (see decide)."""
+        return decide(self.actor_mean(self.features(image), state))

@@ -77,6 +77,10 @@ class TrainConfig:
     """weight of PPO's clipped surrogate beside the BC term (bc_coef). With the small exploration noise a precise
     grasp needs (std 0.1), the surrogate's gradient is ~1/std times the BC term's: at weight 1 its noise wiped
     the cloned policy out within a few updates"""
+    pg_gate: float = 0.5
+    """the surrogate counts (weight pg_coef) only while the critic's explained variance, smoothed over updates
+    (EMA 0.9), is at least this: a critic that cannot fit values gives noise for advantages (the seed's failure);
+    until then the updates are BC on demos and relabelled visits (DAgger) and value regression (0: always on)"""
     clip_coef: float = 0.2
     clip_vloss: bool = True
     ent_coef: float = 0.0

@@ -30,7 +30,8 @@ from s2r.train.config import TrainConfig, to_dict
 
 METRICS = ["global_step", "update", "wall_time", "sps", "rollout_sps", "eval_time", "success_rate", "episode_return",
            "episode_length", "episodes", "eval_success_rate", "policy_loss", "value_loss", "entropy", "approx_kl",
-           "clipfrac", "explained_variance", "bc_loss", "bc_coef", "context_loss", "learning_rate",
+           "clipfrac", "explained_variance", "explained_variance_ema", "pg_weight", "bc_loss", "bc_coef",
+           "context_loss", "learning_rate",
            "adr_progress"]
 
 
@@ -286,11 +287,13 @@ def run(cfg: TrainConfig) -> dict:
     demo_t = to_torch(demos, keys=tuple(demos))
     n_demo = len(demos["state"])
     start_update, global_step, best, wall_offset = 1, 0, -1.0, 0.0
+    ev_ema = 0.0  # the critic's explained variance, smoothed over updates: PPO's gradient waits for a critic
     if ckpt is not None:
         agent.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         start_update, global_step = ckpt["update"] + 1, ckpt["global_step"]
         best, wall_offset = ckpt.get("best", -1.0), ckpt["wall_time"]
+        ev_ema = ckpt.get("ev_ema", 0.0)
         if adr is not None and ckpt.get("adr"):
             adr.load_state_dict(ckpt["adr"])
             envs.call("set_adr_state", adr.state_dict())
@@ -321,7 +324,7 @@ def run(cfg: TrainConfig) -> dict:
     def checkpoint(update: int, name: str = "latest.pt") -> None:
         save_checkpoint(ckpt_dir / name, dict(
             model=agent.state_dict(), optimizer=optimizer.state_dict(), update=update, global_step=global_step,
-            rng=rng_state(), adr=adr.state_dict() if adr else None, best=best, config=to_dict(cfg),
+            rng=rng_state(), adr=adr.state_dict() if adr else None, best=best, ev_ema=ev_ema, config=to_dict(cfg),
             wall_time=wall_offset + time.time() - t_start, obs_space={k: list(v.shape) for k, v in
                                                                       envs.single_observation_space.items()},
             eval_success_rate=last_eval))
@@ -447,6 +450,9 @@ def run(cfg: TrainConfig) -> dict:
             b_learner = ~teacher.reshape(-1)
             b_visible = visible.reshape(-1)
             clipfracs, stats = [], {}
+            # the clipped surrogate only once the critic explains enough of the returns: before that its advantages
+            # are noise, and their gradient (~1/std the BC term's) walked the cloned policy off (KL 0.1 an update)
+            pg_weight = cfg.pg_coef if ev_ema >= cfg.pg_gate else 0.0
             g = torch.Generator().manual_seed(cfg.seed * 100_003 + update)
             for epoch in range(cfg.update_epochs):
                 perm = torch.randperm(batch_size, generator=g)
@@ -482,7 +488,7 @@ def run(cfg: TrainConfig) -> dict:
                     elif (~b_learner[mb]).any():
                         sel = ~b_learner[mb]
                         bc = bc + F.mse_loss(mean[sel], mbo["expert"][sel].clamp(-1, 1))
-                    loss = cfg.pg_coef * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + bc_coef * bc
+                    loss = pg_weight * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + bc_coef * bc
                     if cfg.aux_coef:
                         loss = loss + cfg.aux_coef * aux_loss(agent, feat, mbo["priv"], mbo["state"], mbo["visible"])
                     ctx_loss = torch.zeros(())
@@ -503,6 +509,8 @@ def run(cfg: TrainConfig) -> dict:
                     break
             var_y = b_ret.var()
             explained_var = float("nan") if var_y == 0 else float(1 - (b_ret - b_val).var() / var_y)
+            if np.isfinite(explained_var):
+                ev_ema = 0.9 * ev_ema + 0.1 * explained_var
 
             # ---- evaluate, checkpoint, log
             t_train = time.time() - t0  # rollout + update: the training loop's throughput
@@ -523,6 +531,7 @@ def run(cfg: TrainConfig) -> dict:
                        episode_length=float(np.mean(ep_lengths)) if ep_lengths else float("nan"),
                        episodes=len(ep_success), eval_success_rate=eval_sr if eval_sr is not None else "",
                        clipfrac=float(np.mean(clipfracs)), explained_variance=explained_var, bc_coef=bc_coef,
+                       explained_variance_ema=ev_ema, pg_weight=pg_weight,
                        learning_rate=lr, adr_progress=adr.progress() if adr else "", **stats)
             metrics.write(row)
             if writer is not None:
