@@ -115,7 +115,9 @@ class DiceExpert:
         delta = torch.remainder(torch.atan2(ax[:, 1], ax[:, 0]) - yaw_now + np.pi / 4, np.pi / 2) - np.pi / 4
         if not self.align_yaw:
             delta = torch.zeros_like(delta)
-        delta[close | holding | failed] = 0.0
+        # ... and only where the dice is big enough in the image to show its faces (below 12 cm, 8+ px): from the
+        # start view (5 px) the face yaw is noise to a learner, and those labels were two thirds of its BC error
+        delta[close | holding | failed | ~visible | ((p[:, 2] - d[:, 2]) > 0.12)] = 0.0
         yaw_target = yaw_now + delta
         cy, sy = torch.cos(yaw_target), torch.sin(yaw_target)
         R_t = torch.zeros((n, 3, 3), device=p.device)
