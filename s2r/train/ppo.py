@@ -20,12 +20,12 @@ import torch.nn as nn
 import torch.nn.functional as F
 from s2r.progress import tqdm
 
+from s2r.envs.wrappers import STATE_LAYOUT
 from s2r.errors import UserError
 from s2r.io import write_json, write_npz
 from s2r.models import ActorCritic
 from s2r.train.common import (MetricsLog, StopFlag, image_input, load_checkpoint, rng_state, save_checkpoint,
                               seed_everything, set_rng_state, to_torch)
-from s2r.envs.wrappers import STATE_LAYOUT
 from s2r.train.config import TrainConfig, to_dict
 
 METRICS = ["global_step", "update", "wall_time", "sps", "rollout_sps", "eval_time", "success_rate", "episode_return",
@@ -164,7 +164,9 @@ def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor, state: 
 def bc_loss(agent: ActorCritic, batch: dict[str, torch.Tensor], aux_coef: float = 0.0) -> torch.Tensor:
     feat = agent.features(image_input(batch))
     loss = F.mse_loss(agent.actor_mean(feat, batch["state"]), batch["expert"].clamp(-1, 1))
-    return loss + aux_coef * aux_loss(agent, feat, batch["priv"], batch["state"], batch.get("visible")) if aux_coef else loss
+    if not aux_coef:
+        return loss
+    return loss + aux_coef * aux_loss(agent, feat, batch["priv"], batch["state"], batch.get("visible"))
 
 
 def behaviour_clone(agent: ActorCritic, demos: dict[str, np.ndarray], cfg: TrainConfig) -> float:
