@@ -31,8 +31,7 @@ from s2r.train.config import TrainConfig, to_dict
 METRICS = ["global_step", "update", "wall_time", "sps", "rollout_sps", "eval_time", "success_rate", "episode_return",
            "episode_length", "episodes", "eval_success_rate", "policy_loss", "value_loss", "entropy", "approx_kl",
            "clipfrac", "explained_variance", "explained_variance_ema", "pg_weight", "bc_loss", "bc_coef",
-           "context_loss", "learning_rate",
-           "adr_progress"]
+           "context_loss", "learning_rate", "adr_progress"]
 
 
 class Diverged(RuntimeError):
