@@ -11,6 +11,9 @@ Written to be imitated from the camera, not only to succeed (DAgger queries it o
   on it, go on to the grasp; a little off it, a blend of the grasp and the look pose; further off, the look pose.
   A learner's few-centimetre error gives a few-centimetre different label, never a switch between two moves it
   cannot tell apart (a threshold switch made cloned policies hover, averaging "go down" and "go back up");
+- near the bottom (tcp under 3 cm above the grasp, within 3.5 cm of it) the target is the grasp itself: the
+  open fingers straddle the dice's row, so a short miss is corrected sideways, not by backing up the funnel
+  (there its blend of grasp and look pose cancelled to a ~0 label, and cloned policies stalled 2 cm short);
 - at the bottom the dice is out of view, so what the expert does there hangs on proprioception and on the dice
   being out of view: low, open, no dice in view -> close in place (yaw held); closed on nothing (or blocked) ->
   open and rise; holding -> lift;
@@ -85,12 +88,19 @@ class DiceExpert:
         visible = env.dice_in_camera()
         # the funnel: distance from the slide (look -> grasp) or from the vertical right above the dice
         r = torch.minimum(segment_distance(p, look, grasp), segment_distance(p, above, grasp))
-        beta = ((r - self.funnel[0]) / (self.funnel[1] - self.funnel[0])).clamp(0, 1)[:, None]
+        beta = ((r - self.funnel[0]) / (self.funnel[1] - self.funnel[0])).clamp(0, 1)
+        # ... except at the bottom, where the open fingers already straddle the dice's row: there a few cm off
+        # is corrected sideways at grasp height. The funnel's blend of grasp and look pose nearly cancelled there
+        # (a 2 cm miss got a ~0 label): cloned policies stalled 1.5-2.5 cm short and closed beside the dice
+        h = torch.linalg.norm(p[:, :2] - grasp[:, :2], dim=1)
+        dz = p[:, 2] - grasp[:, 2]
+        bottom = ((0.03 - dz) / 0.01).clamp(0, 1) * ((0.035 - h) / 0.01).clamp(0, 1)
+        beta = (beta * (1 - bottom))[:, None]
         target = (1 - beta) * grasp + beta * look
         grip = torch.ones(n, device=p.device)
         # low and the dice out of view (it is, once between the fingers): close; low with the dice in view is beside
-        # it (after a latency step, say), unless the funnel says it is right there
-        close = low & ~failed & ~holding & (~visible | (r < 0.015))
+        # it (after a latency step, say), unless the tcp is right over it (within the pads' half width)
+        close = low & ~failed & ~holding & (~visible | (h < 0.012))
         target[close] = torch.cat([p[:, :2], grasp[:, 2:]], 1)[close]
         grip[close] = -1.0
         target[holding] = torch.cat([p[:, :2], (env.dice_start_z.to(p.device) + self.lift_to)[:, None]], 1)[holding]
