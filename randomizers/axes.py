@@ -500,7 +500,8 @@ class DynamicsRandomizer(Randomizer):
         self._prev_action = None
 
     def on_action(self, env, action: torch.Tensor, params: list[dict], rng: list) -> torch.Tensor:
-        """Noise on the normalized action, and with ``latency_prob`` the previous action is executed instead."""
+        """Noise on the normalized action, and with ``latency_prob`` the previous command is executed instead (in
+        waypoint mode: the previous target, i.e. hold)."""
         out = action.clone()
         for i, p in enumerate(params):
             if not p:
@@ -509,7 +510,15 @@ class DynamicsRandomizer(Randomizer):
             noise = torch.as_tensor(rng[i].normal(0, p["action_noise_std"], a.shape[-1]), dtype=a.dtype)
             late = rng[i].random() < p["latency_prob"]
             if late and self._prev_action is not None:
-                a.copy_(self._prev_action[i] if self._prev_action.ndim > 1 else self._prev_action)
+                prev = self._prev_action[i] if self._prev_action.ndim > 1 else self._prev_action
+                if getattr(env, "waypoint_mode", False):
+                    # a waypoint is a pose target: a late robot keeps tracking the previous one, reached by now, so
+                    # it holds (and keeps the previous grip). Re-applying the previous *delta* from the new pose
+                    # ran a 5 cm slide twice and shoved the dice away
+                    a.zero_()
+                    a[-1] = prev[-1]
+                else:
+                    a.copy_(prev)
             a.add_(noise.to(a.device))
         self._prev_action = action.clone()
         return out

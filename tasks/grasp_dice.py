@@ -24,6 +24,7 @@ OBS_MODES = ("state", "state_dict", "none", "sensor_data", "rgb", "depth", "rgbd
              "rgbd+segmentation")
 REWARD_MODES = ("normalized_dense", "dense", "sparse", "seed", "none")
 WAYPOINT_MODE = "pd_ee_waypoint"
+FLOORED_MODES = ("pd_ee_waypoint", "pd_ee_delta_pose")  # translation actions relative to the current tcp
 
 
 @register_env("GraspDice-v1", max_episode_steps=50)
@@ -60,6 +61,10 @@ class GraspDiceEnv(BaseEnv):
 
     lift_height = 0.05
     table_height = 0.0  # the table top is z = 0, the robot base sits on it
+    # workspace floor for the tcp (pad centre), as a real cell's protection zone: the fingertips, 13.6 mm below
+    # it, stay 1 mm above the table. Fingers pressed onto the table cannot close: a waypoint 1.5 cm too low
+    # at the closing step cost the expert 33 of 40 grasps, and cloned policies push down there
+    tcp_floor = 0.0146
     spawn_center = (0.50, -0.025)  # between the tcp (x 0.47) and the wrist camera (x 0.526) in the rest pose
     privileged_dim = 7 + 3 + 1 + 1 + 1
 
@@ -216,7 +221,17 @@ class GraspDiceEnv(BaseEnv):
     def _step_action(self, action):
         if self.randomizer is not None and action is not None and not isinstance(action, dict):
             action = self.randomizer.on_action(self, torch.as_tensor(action, device=self.device, dtype=torch.float32))
+        if action is not None and not isinstance(action, dict) and self.control_mode in FLOORED_MODES:
+            action = self.keep_above_floor(torch.as_tensor(action, device=self.device, dtype=torch.float32))
         return super()._step_action(action)
+
+    def keep_above_floor(self, action: torch.Tensor) -> torch.Tensor:
+        """Raise the translation's z so that the tcp's target is not under ``table_height + tcp_floor``."""
+        bound = float(np.max(self.agent.controller.controllers["arm"].config.pos_upper))
+        lowest = (self.table_height + self.tcp_floor - self.agent.tcp_pose.p[:, 2]) / bound
+        out = action.clone().reshape(-1, action.shape[-1])
+        out[:, 2] = torch.maximum(out[:, 2], lowest.to(out.device).clamp(max=1.0))
+        return out.reshape(action.shape)
 
     def _before_control_step(self):
         if self.randomizer is not None:

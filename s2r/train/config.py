@@ -68,6 +68,9 @@ class TrainConfig:
     learning_rate: float = 1e-4
     """PPO phase (the BC warm start uses bc_lr); small, so fine-tuning refines the cloned policy, never erases it"""
     anneal_lr: bool = True
+    ema_decay: float = 0.95
+    """the evaluated, checkpointed and exported policy is an exponential moving average of the trained weights, this
+    much per update (0: the trained weights themselves)"""
     gamma: float = 0.9
     gae_lambda: float = 0.95
     update_epochs: int = 4
@@ -81,6 +84,10 @@ class TrainConfig:
     """the surrogate counts (weight pg_coef) only while the critic's explained variance, smoothed over updates
     (EMA 0.9), is at least this: a critic that cannot fit values gives noise for advantages (the seed's failure);
     until then the updates are BC on demos and relabelled visits (DAgger) and value regression (0: always on)"""
+    gated_rollouts: Literal["sample", "mean"] = "mean"
+    """how the learner acts in the rollouts while the surrogate is gated off (the updates are then DAgger): sample
+    (PPO's exploration noise) or mean (the deterministic action evaluation uses, so the expert labels the states
+    the policy itself reaches)"""
     clip_coef: float = 0.2
     clip_vloss: bool = True
     ent_coef: float = 0.0

@@ -11,6 +11,7 @@ Read top to bottom, like CleanRL's ppo_continuous_action.py; every hyper-paramet
 
 from __future__ import annotations
 
+import copy
 import time
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from s2r.progress import tqdm
 from s2r.envs.wrappers import STATE_LAYOUT
 from s2r.errors import UserError
 from s2r.io import write_json, write_npz
-from s2r.models import ActorCritic
+from s2r.models import ActorCritic, decide
 from s2r.train.common import (MetricsLog, StopFlag, image_input, load_checkpoint, rng_state, save_checkpoint,
                               seed_everything, set_rng_state, to_torch)
 from s2r.train.config import TrainConfig, to_dict
@@ -267,6 +268,10 @@ def run(cfg: TrainConfig) -> dict:
     envs = make_vector_env(env_config(cfg), cfg.num_envs)
     eval_every = max(1, cfg.eval_every)
     agent = build_agent(cfg, envs.single_observation_space)
+    # the policy that is evaluated, checkpointed as "model" and exported: an exponential moving average of the
+    # trained weights over updates (each update moves the policy by a KL of ~0.06: one update's noise is
+    # worth 10-20 points of success on its own), or the trained weights themselves
+    policy = copy.deepcopy(agent).requires_grad_(False) if cfg.ema_decay else agent
     optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
     adr = None
     if cfg.adr:
@@ -290,7 +295,8 @@ def run(cfg: TrainConfig) -> dict:
     start_update, global_step, best, wall_offset = 1, 0, -1.0, 0.0
     ev_ema = 0.0  # the critic's explained variance, smoothed over updates: PPO's gradient waits for a critic
     if ckpt is not None:
-        agent.load_state_dict(ckpt["model"])
+        agent.load_state_dict(ckpt.get("online", ckpt["model"]))
+        policy.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         start_update, global_step = ckpt["update"] + 1, ckpt["global_step"]
         best, wall_offset = ckpt.get("best", -1.0), ckpt["wall_time"]
@@ -309,6 +315,7 @@ def run(cfg: TrainConfig) -> dict:
             bc_mse = float(np.nan)
         else:
             bc_mse = behaviour_clone(agent, demos, cfg)
+        policy.load_state_dict(agent.state_dict())
         bc_eval = evaluate(agent_policy(agent), envs, cfg.eval_episodes, cfg.eval_seed)
         print(f"behaviour cloning: demo mse {bc_mse:.4f}, held-out success {bc_eval['success_rate']:.2f}")
         write_json(run_dir / "bc_eval.json", dict(mse=bc_mse, **bc_eval))
@@ -324,11 +331,11 @@ def run(cfg: TrainConfig) -> dict:
 
     def checkpoint(update: int, name: str = "latest.pt") -> None:
         save_checkpoint(ckpt_dir / name, dict(
-            model=agent.state_dict(), optimizer=optimizer.state_dict(), update=update, global_step=global_step,
+            model=policy.state_dict(), optimizer=optimizer.state_dict(), update=update, global_step=global_step,
             rng=rng_state(), adr=adr.state_dict() if adr else None, best=best, ev_ema=ev_ema, config=to_dict(cfg),
             wall_time=wall_offset + time.time() - t_start, obs_space={k: list(v.shape) for k, v in
                                                                       envs.single_observation_space.items()},
-            eval_success_rate=last_eval))
+            eval_success_rate=last_eval, **(dict(online=agent.state_dict()) if policy is not agent else {})))
 
     # ---------------------------------------------------------------- DAgger's aggregate data set
     # A ring of the last rollouts, relabelled by the expert; each rollout is also a file under dagger/, so a
@@ -396,6 +403,10 @@ def run(cfg: TrainConfig) -> dict:
             ret_acc[:], len_acc[:] = 0, 0
             next_visible = torch.ones(N, dtype=torch.bool)
             ep_returns, ep_lengths, ep_success = [], [], []
+            # the clipped surrogate only once the critic explains enough of the returns: before that its advantages
+            # are noise, and their gradient (~1/std the BC term's) walked the cloned policy off (KL 0.1 an update)
+            pg_weight = cfg.pg_coef if ev_ema >= cfg.pg_gate else 0.0
+            sample = pg_weight > 0 or cfg.gated_rollouts == "sample"
 
             # ---- rollout
             for step in range(T):
@@ -407,7 +418,7 @@ def run(cfg: TrainConfig) -> dict:
                 with torch.no_grad():
                     feat = agent.features(image_input(o))
                     dist = agent.dist(feat, o["state"])
-                    action = dist.sample()
+                    action = dist.sample() if sample else decide(dist.mean)
                     action[is_teacher] = o["expert"][is_teacher]  # the teacher acts; PPO will not learn from it
                     logprobs[step] = dist.log_prob(action).sum(1)
                     values[step] = agent.value(feat, o["state"], o["priv"])
@@ -451,9 +462,6 @@ def run(cfg: TrainConfig) -> dict:
             b_learner = ~teacher.reshape(-1)
             b_visible = visible.reshape(-1)
             clipfracs, stats = [], {}
-            # the clipped surrogate only once the critic explains enough of the returns: before that its advantages
-            # are noise, and their gradient (~1/std the BC term's) walked the cloned policy off (KL 0.1 an update)
-            pg_weight = cfg.pg_coef if ev_ema >= cfg.pg_gate else 0.0
             g = torch.Generator().manual_seed(cfg.seed * 100_003 + update)
             for epoch in range(cfg.update_epochs):
                 perm = torch.randperm(batch_size, generator=g)
@@ -508,6 +516,12 @@ def run(cfg: TrainConfig) -> dict:
                                  approx_kl=approx_kl.item(), bc_loss=bc.item(), context_loss=ctx_loss.item())
                 if cfg.target_kl is not None and stats["approx_kl"] > cfg.target_kl:
                     break
+            if policy is not agent:
+                with torch.no_grad():
+                    for pe, pa in zip(policy.parameters(), agent.parameters()):
+                        pe.lerp_(pa, 1.0 - cfg.ema_decay)
+                    for be, ba in zip(policy.buffers(), agent.buffers()):
+                        be.copy_(ba)
             var_y = b_ret.var()
             explained_var = float("nan") if var_y == 0 else float(1 - (b_ret - b_val).var() / var_y)
             if np.isfinite(explained_var):
@@ -517,7 +531,7 @@ def run(cfg: TrainConfig) -> dict:
             t_train = time.time() - t0  # rollout + update: the training loop's throughput
             eval_sr = None
             if update % eval_every == 0 or update == num_updates:
-                ev = evaluate(agent_policy(agent), envs, cfg.eval_episodes, cfg.eval_seed)
+                ev = evaluate(agent_policy(policy), envs, cfg.eval_episodes, cfg.eval_seed)
                 eval_sr = last_eval = ev["success_rate"]
                 print(f"update {update} step {global_step} {(wall_offset + time.time() - t_start) / 60:.1f} min: "
                       f"held-out success {eval_sr:.2f}", flush=True)
