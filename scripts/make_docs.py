@@ -23,7 +23,7 @@ AXIS_DOC = {
               "pip colours, spawn offset, face up and yaw; 0-N distractors (box, sphere, cylinder, capsule) with "
               "colours and positions.",
     "dynamics": "Joint drive stiffness and damping scales, joint friction, gripper force scale, action noise and "
-                "one-step action latency.",
+                "one-step action latency (the previous command again: in waypoint mode, hold the previous target).",
 }
 
 

@@ -52,6 +52,8 @@ class GraspDiceEnv(BaseEnv):
 
     **Waypoint mode:** ``control_mode="pd_ee_waypoint"``: each action is an end-effector target (up to 15 cm and
     0.5 rad from the current pose) tracked for ``waypoint_time`` seconds; use ``max_episode_steps`` 5 to 16.
+    In the end-effector delta modes a target under the workspace floor (``tcp_floor``: the fingertips 1 mm above
+    the table) is raised to it.
     """
 
     SUPPORTED_ROBOTS = ["kinova_gen3"]

@@ -195,6 +195,21 @@ def test_expert_under_full_profile():
     assert wins / n >= 0.9, f"{wins}/{n}"
 
 
+def test_latency_holds_in_waypoint_mode_and_repeats_in_delta_mode():
+    """A late waypoint keeps the previous target (reached: hold); a late 20 Hz delta repeats the previous delta."""
+    dyn = AXES["dynamics"]()
+    p = [dict(action_noise_std=0.0, latency_prob=1.0)]
+    for mode, late in (("pd_ee_waypoint", [0, 0, 0, 0, 0, 0, -1]), ("pd_ee_delta_pose", [0.5, 0, 0, 0, 0, 0, -1])):
+        env = make("none", obs_mode="state", control_mode=mode)
+        u = env.unwrapped
+        dyn.on_scene_built(u)
+        first = torch.tensor([[0.5, 0, 0, 0, 0, 0, -1.0]])
+        assert dyn.on_action(u, first, p, [np.random.default_rng(0)]).tolist() == first.tolist()  # nothing earlier
+        out = dyn.on_action(u, torch.tensor([[0, 0.3, 0, 0, 0, 0, 1.0]]), p, [np.random.default_rng(0)])
+        assert out[0].tolist() == pytest.approx(late), mode
+        env.close()
+
+
 # ------------------------------------------------------------------------------------------------- ADR
 def test_adr_widens_and_narrows_and_saves():
     rs = load_profile("full")

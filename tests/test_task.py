@@ -195,6 +195,23 @@ def test_waypoint_mode_tracks_each_target_for_waypoint_time():
     env.close()
 
 
+def test_workspace_floor_keeps_the_fingers_off_the_table():
+    """Commanding straight down stops the tcp at the floor; from there the fingers still close on nothing."""
+    env = make(obs_mode="state", control_mode="pd_ee_waypoint", max_episode_steps=8)
+    u = env.unwrapped
+    env.reset(seed=0)
+    down = np.zeros(env.action_space.shape, np.float32)
+    down[2], down[6] = -1.0, 1.0
+    for _ in range(3):
+        env.step(down)
+    floor = u.table_height + u.tcp_floor
+    assert float(u.agent.tcp_pose.p[0, 2]) == pytest.approx(floor, abs=0.004)
+    down[6] = -1.0  # close while still pushing down: the pads meet, no table friction holds them apart
+    env.step(down)
+    assert float(u.agent.gripper_opening()[0]) < 0.01
+    env.close()
+
+
 @pytest.mark.parametrize("mode, steps", [("pd_ee_waypoint", 10), ("pd_ee_delta_pose", 60)])
 def test_expert_succeeds(mode, steps):
     """100 seeded episodes in waypoint mode (the training default), 20 in 20 Hz delta mode."""

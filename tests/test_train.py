@@ -122,6 +122,9 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_runs):
     assert [int(r["global_step"]) for r in rows] == [0, 32, 64, 96]
     ck = torch.load(d / "checkpoints" / "latest.pt", weights_only=False)
     assert ck["global_step"] == 96 and ck["update"] == 3 and "optimizer" in ck and "rng" in ck
+    # "model" is the moving average of the trained weights ("online"): near them, not equal after 3 updates
+    diff = max(float((ck["model"][k] - ck["online"][k]).abs().max()) for k in ck["model"])
+    assert 0 < diff < 0.05
 
 
 def test_same_seed_same_first_update(tiny_runs):
@@ -162,6 +165,11 @@ def test_resume_after_kill9_completes_the_budget_without_repeats(tmp_path):
     for a, b in zip(read_metrics(d)[1:], read_metrics(ref)[1:]):
         for k in ("episode_return", "policy_loss", "value_loss", "bc_loss"):
             assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), (a["update"], k)
+    # ... and the same weights at the end: the trained ones and their moving average (the policy that is exported)
+    ca, cb = (torch.load(x / "checkpoints" / "latest.pt", weights_only=False) for x in (d, ref))
+    for key in ("model", "online"):
+        for name, w in ca[key].items():
+            assert torch.allclose(w, cb[key][name], atol=1e-5), (key, name)
 
 
 def test_train_refuses_bad_input_in_one_line(tmp_path):

@@ -269,8 +269,8 @@ def run(cfg: TrainConfig) -> dict:
     eval_every = max(1, cfg.eval_every)
     agent = build_agent(cfg, envs.single_observation_space)
     # the policy that is evaluated, checkpointed as "model" and exported: an exponential moving average of the
-    # trained weights over updates (each update moves the policy by a KL of ~0.06: one update's noise is
-    # worth 10-20 points of success on its own), or the trained weights themselves
+    # trained weights over updates (each update moves the policy by a KL of ~0.06, and evaluations of
+    # consecutive updates swung by +-15 points), or the trained weights themselves
     policy = copy.deepcopy(agent).requires_grad_(False) if cfg.ema_decay else agent
     optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
     adr = None
