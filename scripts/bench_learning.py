@@ -4,8 +4,9 @@
     python scripts/bench_learning.py --run-dir runs/recipe --no-train   # plots an existing run
 
 The curve is the trainer's periodic held-out evaluation (--eval-episodes of it, 20 by default); the final point
-is `s2r eval` of the best checkpoint on 100 further held-out seeds (2,000,000 on: neither trained on nor used to
-pick the best checkpoint). Writes docs/learning_curve.png and a JSON line.
+is `s2r eval` of the final policy (latest.pt) on 100 further held-out seeds (2,000,000 on: neither trained on nor
+used to pick anything), beside best.pt (the maximum of the 20-seed evaluations) on the same seeds. Writes
+docs/learning_curve.png and a JSON line.
 """
 
 from __future__ import annotations
@@ -33,11 +34,14 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "s2r", "train", "--run-dir", str(args.run_dir)], check=True)
     rows = list(csv.DictReader(open(args.run_dir / "metrics.csv")))
     pts = [(float(r["wall_time"]) / 60, float(r["eval_success_rate"])) for r in rows if r["eval_success_rate"] != ""]
-    ckpt = args.run_dir / "checkpoints" / "best.pt"
-    final = args.run_dir / "eval_100.json"
-    subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(ckpt), "--episodes", str(args.episodes),
-                    "--seed", str(args.seed), "--out", str(final)], check=True)
-    ev = json.loads(final.read_text())
+    # the final policy (latest.pt) and the one the 20-seed evaluations picked (best.pt: a maximum over noisy
+    # evaluations, biased upwards there), both on the same further held-out seeds
+    evs = {}
+    for name, out in (("latest", "eval_100.json"), ("best", "eval_best_100.json")):
+        final = args.run_dir / out
+        subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(args.run_dir / "checkpoints" / f"{name}.pt"),
+                        "--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(final)], check=True)
+        evs[name] = json.loads(final.read_text())["success_rate"]
     sp = args.run_dir / "summary.json"  # absent when the run was stopped early
     summary = json.loads(sp.read_text()) if sp.exists() else dict(wall_time_min=float(rows[-1]["wall_time"]) / 60)
 
@@ -50,20 +54,25 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="held-out eval during training (20 seeds)")
-    ax.plot([summary["wall_time_min"]], [ev["success_rate"]], "r*", ms=14,
-            label=f"best checkpoint, {args.episodes} held-out seeds: {ev['success_rate']:.0%}")
+    ax.plot([summary["wall_time_min"]], [evs["latest"]], "r*", ms=14,
+            label=f"final policy, {args.episodes} further held-out seeds: {evs['latest']:.0%}")
+    best_min = next((float(r["wall_time"]) / 60 for r in rows if r["eval_success_rate"] != ""
+                     and float(r["eval_success_rate"]) == max(p[1] for p in pts)), summary["wall_time_min"])
+    ax.plot([best_min], [evs["best"]], "kx", ms=9, mew=2,
+            label=f"best of the 20-seed evals, on the {args.episodes}: {evs['best']:.0%}")
     ax.axhline(0.8, color="grey", ls="--", lw=1, label="target 80%")
     ax.set_xlabel("wall-clock minutes (demos + BC + PPO, 2 CPU cores)")
     ax.set_ylabel("success rate (full profile)")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title("GraspDice-v1 from the wrist camera: default s2r train recipe")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower left")
     savefig(fig, args.out)
-    res = dict(curve=pts, final_success=ev["success_rate"], final_episodes=args.episodes,
+    res = dict(curve=pts, final_success=evs["latest"], best_checkpoint_success=evs["best"], final_episodes=args.episodes,
                wall_time_min=summary["wall_time_min"], png=str(args.out))
     for m, s in pts:
         print(f"{m:6.1f} min  held-out success {s:.2f}")
-    print(f"best checkpoint on {args.episodes} held-out seeds: {ev['success_rate']:.2f}")
+    print(f"final policy on {args.episodes} further held-out seeds: {evs['latest']:.2f}; "
+          f"best.pt (picked by the 20-seed evals): {evs['best']:.2f}")
     print(json.dumps(res))
 
 
