@@ -81,7 +81,7 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     else:
         print(f"      {SHARED} is absent: skipped (bring your own log: s2r replay --policy ... --mcap FILE)")
     print(f"\ndemo finished in {(time.time() - start) / 60:.1f} min; results under {out}/")
-    print("the full recipe: s2r train --run-dir runs/full   (then: s2r eval --checkpoint runs/full/checkpoints/best.pt "
+    print("the full recipe: s2r train --run-dir runs/full   (then: s2r eval --checkpoint runs/full/checkpoints/latest.pt "
           "--episodes 100 --seed 2000000 --out runs/full/eval.json)")
     return 0
 
