@@ -75,8 +75,7 @@ class DiceExpert:
         n = p.shape[0]
         cam_off = (env.agent.camera_link.pose.p - p)[:, :2] if self.look else torch.zeros_like(p[:, :2])
 
-        floor = env.table_height + env.tcp_floor
-        grasp = torch.stack([d[:, 0], d[:, 1], (d[:, 2] + 0.002).clamp(min=floor)], 1)
+        grasp = torch.stack([d[:, 0], d[:, 1], (d[:, 2] + 0.002).clamp(min=env.floor_z)], 1)
         look = torch.cat([d[:, :2] - cam_off, (d[:, 2] + self.pre_height)[:, None]], 1)
         above = grasp.clone()
         above[:, 2] = look[:, 2]

@@ -227,10 +227,15 @@ class GraspDiceEnv(BaseEnv):
             action = self.keep_above_floor(torch.as_tensor(action, device=self.device, dtype=torch.float32))
         return super()._step_action(action)
 
+    @property
+    def floor_z(self) -> float:
+        """The lowest height (world z) a commanded tcp target may have."""
+        return self.table_height + self.tcp_floor
+
     def keep_above_floor(self, action: torch.Tensor) -> torch.Tensor:
-        """Raise the translation's z so that the tcp's target is not under ``table_height + tcp_floor``."""
+        """Raise the translation's z so that the tcp's target is not under ``floor_z``."""
         bound = float(np.max(self.agent.controller.controllers["arm"].config.pos_upper))
-        lowest = (self.table_height + self.tcp_floor - self.agent.tcp_pose.p[:, 2]) / bound
+        lowest = (self.floor_z - self.agent.tcp_pose.p[:, 2]) / bound
         out = action.clone().reshape(-1, action.shape[-1])
         out[:, 2] = torch.maximum(out[:, 2], lowest.to(out.device).clamp(max=1.0))
         return out.reshape(action.shape)

@@ -204,8 +204,7 @@ def test_workspace_floor_keeps_the_fingers_off_the_table():
     down[2], down[6] = -1.0, 1.0
     for _ in range(3):
         env.step(down)
-    floor = u.table_height + u.tcp_floor
-    assert float(u.agent.tcp_pose.p[0, 2]) == pytest.approx(floor, abs=0.004)
+    assert float(u.agent.tcp_pose.p[0, 2]) == pytest.approx(u.floor_z, abs=0.004)
     down[6] = -1.0  # close while still pushing down: the pads meet, no table friction holds them apart
     env.step(down)
     assert float(u.agent.gripper_opening()[0]) < 0.01
