@@ -56,8 +56,7 @@ def main() -> None:
     ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="held-out eval during training (20 seeds)")
     ax.plot([summary["wall_time_min"]], [evs["latest"]], "r*", ms=14,
             label=f"final policy, {args.episodes} further held-out seeds: {evs['latest']:.0%}")
-    best_min = next((float(r["wall_time"]) / 60 for r in rows if r["eval_success_rate"] != ""
-                     and float(r["eval_success_rate"]) == max(p[1] for p in pts)), summary["wall_time_min"])
+    best_min = max(pts, key=lambda p: p[1])[0]  # the first maximum: the evaluation that wrote best.pt
     ax.plot([best_min], [evs["best"]], "kx", ms=9, mew=2,
             label=f"best of the 20-seed evals, on the {args.episodes}: {evs['best']:.0%}")
     ax.axhline(0.8, color="grey", ls="--", lw=1, label="target 80%")
