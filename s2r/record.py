@@ -35,7 +35,7 @@ class RecordConfig:
     """rendered size of the logged frames (a real camera logs more pixels than the policy takes)"""
     jpeg_quality: int = 90
     control_mode: str = "pd_ee_waypoint"
-    max_episode_steps: int = 10
+    max_episode_steps: int = 12
     compression: str = "zstd"
 
 

@@ -4,9 +4,9 @@
     python scripts/bench_learning.py --run-dir runs/recipe --no-train   # plots an existing run
 
 The curve is the trainer's periodic held-out evaluation (--eval-episodes of it, 20 by default); the final point
-is `s2r eval` of the final policy (latest.pt) on 100 further held-out seeds (2,000,000 on: neither trained on nor
-used to pick anything), beside best.pt (the maximum of the 20-seed evaluations) on the same seeds. Writes
-docs/learning_curve.png and a JSON line.
+is `s2r eval` of the final policy (latest.pt) on 300 further held-out seeds (2,000,000 on: neither trained on nor
+used to pick anything; the first 100 of them are the issue's measure, printed apart), beside best.pt (the maximum
+of the 20-seed evaluations) on the same seeds. Writes docs/learning_curve.png and a JSON line.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, default=ROOT / "runs" / "learning")
     ap.add_argument("--no-train", action="store_true")
-    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--episodes", type=int, default=300,
+                    help="final evaluation episodes (100 seeds leave a +-4 point standard error; 300 about +-2.4)")
     ap.add_argument("--seed", type=int, default=2_000_000,
                     help="first seed of the final evaluation: apart from the trainer's eval seeds, which chose best.pt")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
@@ -36,12 +37,14 @@ def main() -> None:
     pts = [(float(r["wall_time"]) / 60, float(r["eval_success_rate"])) for r in rows if r["eval_success_rate"] != ""]
     # the final policy (latest.pt) and the one the 20-seed evaluations picked (best.pt: a maximum over noisy
     # evaluations, biased upwards there), both on the same further held-out seeds
-    evs = {}
-    for name, out in (("latest", "eval_100.json"), ("best", "eval_best_100.json")):
+    evs, first100 = {}, {}
+    for name, out in (("latest", "eval_final.json"), ("best", "eval_best_final.json")):
         final = args.run_dir / out
         subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(args.run_dir / "checkpoints" / f"{name}.pt"),
                         "--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(final)], check=True)
-        evs[name] = json.loads(final.read_text())["success_rate"]
+        rep = json.loads(final.read_text())
+        evs[name] = rep["success_rate"]
+        first100[name] = sum(rep["successes"][:100]) / min(100, len(rep["successes"]))
     sp = args.run_dir / "summary.json"  # absent when the run was stopped early
     summary = json.loads(sp.read_text()) if sp.exists() else dict(wall_time_min=float(rows[-1]["wall_time"]) / 60)
 
@@ -67,11 +70,13 @@ def main() -> None:
     ax.legend(fontsize=8, loc="lower left")
     savefig(fig, args.out)
     res = dict(curve=pts, final_success=evs["latest"], best_checkpoint_success=evs["best"], final_episodes=args.episodes,
+               final_success_first100=first100["latest"], best_checkpoint_success_first100=first100["best"],
                wall_time_min=summary["wall_time_min"], png=str(args.out))
     for m, s in pts:
         print(f"{m:6.1f} min  held-out success {s:.2f}")
     print(f"final policy on {args.episodes} further held-out seeds: {evs['latest']:.2f}; "
-          f"best.pt (picked by the 20-seed evals): {evs['best']:.2f}")
+          f"best.pt (picked by the 20-seed evals): {evs['best']:.2f}; on the first 100 of them: "
+          f"{first100['latest']:.2f} / {first100['best']:.2f}")
     print(json.dumps(res))
 
 

@@ -21,7 +21,7 @@ class EnvConfig:
     """pd_ee_waypoint (one action = an end-effector target held for waypoint_time) | pd_ee_delta_pose | ..."""
     reward_mode: str = "normalized_dense"
     """normalized_dense | dense | sparse | seed"""
-    max_episode_steps: int = 10
+    max_episode_steps: int = 12
     """decisions per episode (5-16 in waypoint mode, as the real robot's episodes had)"""
     waypoint_time: float = 0.5
     image_size: int = 64

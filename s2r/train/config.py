@@ -33,8 +33,10 @@ class TrainConfig:
     """randomization profile during demos, training and evaluation"""
     reward_mode: Literal["normalized_dense", "dense", "sparse", "seed"] = "normalized_dense"
     control_mode: str = "pd_ee_waypoint"
-    max_episode_steps: int = 10
-    """decisions per episode (the real robot had 5-16)"""
+    max_episode_steps: int = 12
+    """decisions per episode (the real robot had 5-16; the expert needs 5-7). 12 leaves a cloned policy time for
+    the recovery the expert teaches (a missed close: open, rise, look, slide again takes 3-4 decisions); at 10
+    recipe8's final policy succeeded 77% on 300 seeds, the same weights at 12: 84%"""
     waypoint_time: float = 0.5
     image_size: int = 64
     use_depth: bool = False
