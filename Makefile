@@ -18,10 +18,12 @@ $(STAMP): pyproject.toml scripts/setup_system.sh
 	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e ".[test]"
 	scripts/setup_system.sh $(PY)
-	@$(PY) -c "import cv2, torch, mani_skill, sapien, s2r; import gymnasium as gym; gym.spec('GraspDice-v1'); print('setup: ok (torch', torch.__version__, ', cv2', cv2.__version__, ')')"
+	@$(PY) -c "import cv2, torch, mani_skill, sapien, s2r.tasks; import gymnasium as gym; gym.spec('GraspDice-v1'); print('setup: ok (torch', torch.__version__, ', cv2', cv2.__version__, ')')"
 	@touch $(STAMP)
 
+# import-linter first: a broken layer contract fails the suite before any test runs
 test: setup
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q
 
 demo: setup

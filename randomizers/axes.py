@@ -13,7 +13,7 @@ import numpy as np
 import sapien
 import torch
 
-from .core import ProfileError, Randomizer, Range
+from .core import Randomizer, Range
 from .textures import PATTERNS, dice_atlas, kelvin_to_rgb, procedural
 
 
@@ -59,16 +59,6 @@ class TextureRandomizer(Randomizer):
         image_dir="",
     )
 
-    def parse_param(self, key, spec):
-        if key == "image_dir":
-            if not isinstance(spec, str):
-                raise ProfileError(f"texture.image_dir: expected a folder path, got {spec!r}")
-            return spec
-        return super().parse_param(key, spec)
-
-    def spec(self):
-        return {k: (v if isinstance(v, str) else v.to_spec()) for k, v in self.ranges.items()}
-
     def on_scene_built(self, env):
         self._table = _materials(env.table)[:1]  # the top; legs stay
         self._floor = _materials(env.floor)
@@ -92,10 +82,10 @@ class TextureRandomizer(Randomizer):
         return out
 
     def apply(self, env, i, p):
-        size = int(self.ranges["texture_size"].low)
+        size = self.settings["texture_size"]
         for surf, mats in (("table", self._table), ("floor", self._floor)):
             tex = _texture(procedural(p[f"{surf}_pattern"], *p[f"{surf}_colors"], p[f"{surf}_scale"],
-                                      p[f"{surf}_angle"], p[f"{surf}_seed"], size, self.ranges["image_dir"]))
+                                      p[f"{surf}_angle"], p[f"{surf}_seed"], size, self.settings["image_dir"]))
             for m in _scene_slice(mats, env, i):
                 m.set_base_color_texture(tex)
                 m.set_base_color([1, 1, 1, 1])
@@ -182,7 +172,7 @@ class LightingRandomizer(Randomizer):
     def sample(self, rng):
         r = self.ranges
         out = dict(ambient=float(r["ambient"].sample(rng)), ambient_tint=_rgb(rng, r["ambient_tint"]))
-        shadow = bool(rng.random() < r["shadow_prob"].low)
+        shadow = bool(rng.random() < self.settings["shadow_prob"])
         for kind in ("directional", "point", "spot"):
             n = min(int(r[f"{kind}_count"].sample(rng)), self.MAX[kind])
             lights = []
@@ -312,7 +302,7 @@ class CameraRandomizer(Randomizer):
             white_balance=_rgb(rng, r["white_balance"]),
             noise_std=float(r["noise_std"].sample(rng)),
             blur_sigma=float(r["blur_sigma"].sample(rng)),
-            jpeg_quality=int(r["jpeg_quality"].sample(rng)) if rng.random() < r["jpeg_prob"].low else 0,
+            jpeg_quality=int(r["jpeg_quality"].sample(rng)) if rng.random() < self.settings["jpeg_prob"] else 0,
         )
 
     def apply(self, env, i, p):
@@ -372,7 +362,7 @@ class ObjectRandomizer(Randomizer):
     def on_load_scene(self, env, rng):
         r = self.ranges
         env.dice_sizes[:] = r["dice_size"].sample(rng, env.num_envs)
-        env.reconfiguration_freq = int(r["reconfigure_every"].low)
+        env.reconfiguration_freq = self.settings["reconfigure_every"]
         n = int(max(r["distractors"].choices)) if r["distractors"].dist == "choice" else int(r["distractors"].high)
         self._distractors = []
         self._distractor_half = []
@@ -403,7 +393,7 @@ class ObjectRandomizer(Randomizer):
     def sample(self, rng):
         r = self.ranges
         body, pips = _rgb(rng, r["body_rgb"]), _rgb(rng, r["pip_rgb"])
-        inverted = bool(rng.random() < r["inverted_prob"].low)  # a dark dice with light pips
+        inverted = bool(rng.random() < self.settings["inverted_prob"])  # a dark dice with light pips
         n = int(r["distractors"].sample(rng))
         n = min(n, len(self._distractors))
         d = dict(
@@ -415,28 +405,22 @@ class ObjectRandomizer(Randomizer):
         )
         for _ in range(n):
             for _try in range(20):  # keep clear of the dice
-                xy = (rng.uniform(-1, 1, 2) * r["distractor_spread"].low).tolist()
-                if np.hypot(xy[0] - d["spawn_xy"][0], xy[1] - d["spawn_xy"][1]) >= r["distractor_min_dist"].low:
+                xy = (rng.uniform(-1, 1, 2) * self.settings["distractor_spread"]).tolist()
+                if np.hypot(xy[0] - d["spawn_xy"][0], xy[1] - d["spawn_xy"][1]) >= self.settings["distractor_min_dist"]:
                     break
             d["distractor_xy"].append([float(v) for v in xy])
             d["distractor_rgb"].append(_rgb(rng, r["distractor_rgb"]))
         return d
 
     def apply(self, env, i, p):
-        from s2r.tasks.grasp_dice import face_quat
-
         body = self._dice_bodies[i] if len(self._dice_bodies) > 1 else self._dice_bodies[0]
         body.mass = p["mass"]
         for shape in body.collision_shapes:
             mat = shape.physical_material
             mat.static_friction = p["friction"]
             mat.dynamic_friction = p["friction"] * 0.9
-        half = float(env.dice_half_size[i])
+        env.place_dice(i, p["spawn_xy"], p["yaw"], p["face"])  # the task owns the placement, this axis the numbers
         cx, cy = env.spawn_center
-        pose = sapien.Pose(p=[cx + p["spawn_xy"][0], cy + p["spawn_xy"][1], env.table_height + half],
-                           q=face_quat(p["yaw"], p["face"]))
-        _set_pose(env.dice, i, pose)
-        env.dice_start_z[i] = env.table_height + half
         body, pips = (p["pip_rgb"], p["body_rgb"]) if p["inverted"] else (p["body_rgb"], p["pip_rgb"])
         tex = _texture(dice_atlas(body, pips))
         for m in _scene_slice(self._dice_mats, env, i):
@@ -477,12 +461,13 @@ class DynamicsRandomizer(Randomizer):
     )
 
     def on_scene_built(self, env):
-        self._prev_action = None
+        self._prev_action = [None] * env.num_envs  # per env: the last executed command (latency)
 
     def sample(self, rng):
         return {k: float(r.sample(rng)) for k, r in self.ranges.items()}
 
     def apply(self, env, i, p):
+        """Drive properties of env ``i``'s joints only (each sub-scene's articulation is its own)."""
         agent = env.agent
         arm = agent.controllers[agent.control_mode].controllers["arm"].config
         grip = agent.controllers[agent.control_mode].controllers["gripper"].config
@@ -490,14 +475,13 @@ class DynamicsRandomizer(Randomizer):
         st = np.broadcast_to(arm.stiffness, n) * p["stiffness_scale"]
         da = np.broadcast_to(arm.damping, n) * p["damping_scale"]
         fl = np.broadcast_to(arm.force_limit, n)
-        joints = {j.name: j for j in agent.robot.active_joints}
+        joints = {j.name: _scene_joint(j, i) for j in agent.robot.active_joints}
         for k, name in enumerate(agent.arm_joint_names):
-            joints[name].set_drive_properties(float(st[k]), float(da[k]), force_limit=float(fl[k]))
-            joints[name].set_friction(p["joint_friction"])
+            joints[name].set_drive_properties(float(st[k]), float(da[k]), float(fl[k]))
+            joints[name].friction = p["joint_friction"]
         for name in agent.gripper_joint_names:
-            joints[name].set_drive_properties(grip.stiffness, grip.damping,
-                                              force_limit=grip.force_limit * p["gripper_force_scale"])
-        self._prev_action = None
+            joints[name].set_drive_properties(grip.stiffness, grip.damping, grip.force_limit * p["gripper_force_scale"])
+        self._prev_action[i] = None
 
     def on_action(self, env, action: torch.Tensor, params: list[dict], rng: list) -> torch.Tensor:
         """Noise on the normalized action, and with ``latency_prob`` the previous command is executed instead (in
@@ -509,8 +493,8 @@ class DynamicsRandomizer(Randomizer):
             a = out[i] if out.ndim > 1 else out
             noise = torch.as_tensor(rng[i].normal(0, p["action_noise_std"], a.shape[-1]), dtype=a.dtype)
             late = rng[i].random() < p["latency_prob"]
-            if late and self._prev_action is not None:
-                prev = self._prev_action[i] if self._prev_action.ndim > 1 else self._prev_action
+            if late and self._prev_action[i] is not None:
+                prev = self._prev_action[i]
                 if getattr(env, "waypoint_mode", False):
                     # a waypoint is a pose target: a late robot keeps tracking the previous one, reached by now, so
                     # it holds (and keeps the previous grip). Re-applying the previous *delta* from the new pose
@@ -520,8 +504,15 @@ class DynamicsRandomizer(Randomizer):
                 else:
                     a.copy_(prev)
             a.add_(noise.to(a.device))
-        self._prev_action = action.clone()
+        for i in range(len(params)):
+            self._prev_action[i] = (action[i] if action.ndim > 1 else action).clone()
         return out
+
+
+def _scene_joint(joint, i: int):
+    """The physx joint of sub-scene ``i`` behind ManiSkill's merged joint view."""
+    objs = joint._objs
+    return objs[i] if len(objs) > 1 else objs[0]
 
 
 AXES = {cls.name: cls for cls in (TextureRandomizer, LightingRandomizer, CameraRandomizer, ObjectRandomizer,

@@ -44,22 +44,27 @@ class Range:
         if self.dist == "choice" and not self.choices:
             raise ProfileError(f"{key}: choice needs a non-empty list")
 
+    KINDS = ("uniform", "loguniform", "normal", "choice", "fixed")
+
     @classmethod
     def parse(cls, spec: Any, key: str) -> "Range":
-        """``x`` (fixed), ``[lo, hi]`` (uniform), ``{uniform|loguniform: [lo, hi]}``, ``{normal: [mean, std],
-        clip: [lo, hi]}``, ``{choice: [...]}``."""
+        """``[lo, hi]`` (uniform), ``{uniform|loguniform: [lo, hi]}``, ``{normal: [mean, std], clip: [lo, hi]}``,
+        ``{choice: [...]}``, ``{fixed: x}``. A bare number is refused: this parameter is sampled, say how."""
         try:
             if isinstance(spec, Range):
                 r = spec
-            elif isinstance(spec, bool) or isinstance(spec, (int, float)):
-                r = cls("fixed", float(spec), float(spec))
+            elif isinstance(spec, (bool, int, float)):
+                raise ProfileError(f"{key}: expected a range, got the single number {spec!r}; write [min, max], "
+                                   f"{{loguniform: [min, max]}}, {{choice: [...]}} or {{fixed: {spec!r}}}")
             elif isinstance(spec, (list, tuple)) and len(spec) == 2 and all(isinstance(v, (int, float)) for v in spec):
                 r = cls("uniform", float(spec[0]), float(spec[1]))
-            elif isinstance(spec, dict) and len(set(spec) & {"uniform", "loguniform", "normal", "choice"}) == 1:
-                extra = set(spec) - {"uniform", "loguniform", "normal", "choice", "clip"}
+            elif isinstance(spec, dict) and len(set(spec) & set(cls.KINDS)) == 1:
+                extra = set(spec) - set(cls.KINDS) - {"clip"}
                 if extra:
                     raise ProfileError(f"{key}: unknown field(s) {', '.join(sorted(extra))}")
-                if "choice" in spec:
+                if "fixed" in spec:
+                    r = cls("fixed", float(spec["fixed"]), float(spec["fixed"]))
+                elif "choice" in spec:
                     r = cls("choice", choices=list(spec["choice"]))
                 elif "normal" in spec:
                     mean, std = spec["normal"]
@@ -97,7 +102,7 @@ class Range:
 
     def to_spec(self):
         if self.dist == "fixed":
-            return self.low
+            return {"fixed": self.low}
         if self.dist == "uniform":
             return [self.low, self.high]
         if self.dist == "loguniform":
@@ -113,10 +118,13 @@ def axis_seed(episode_seed: int, axis: str, stream: int = 0) -> np.random.Genera
 
 
 class Randomizer:
-    """One axis. Subclasses declare ``name`` and ``defaults`` (param -> Range spec) and implement the hooks.
+    """One axis. Subclasses declare ``name`` and ``defaults`` and implement the hooks.
 
-    ``sample`` draws one episode's parameters for one env from ``rng``; ``apply`` writes them into the
-    simulator. Hooks not needed by an axis stay no-ops.
+    A default's type says what a parameter is: a range spec (``[lo, hi]``, a distribution mapping) is sampled per
+    episode and lands in ``ranges``; a number or a string is a setting and lands in ``settings`` with the
+    default's type. A profile that gives a range for a setting, or a number for a range, is refused naming the
+    key. ``sample`` draws one episode's parameters for one env from ``rng``; ``apply`` writes them into env
+    ``i`` of the simulator. Hooks not needed by an axis stay no-ops.
     """
 
     name: str = ""
@@ -125,16 +133,17 @@ class Randomizer:
     def __init__(self, params: Optional[dict[str, Any]] = None, enabled: bool = True):
         self.enabled = enabled
         self.ranges: dict[str, Range] = {}
+        self.settings: dict[str, Any] = {}
         merged = dict(self.defaults)
         for k, v in (params or {}).items():
             if k not in self.defaults:
                 raise ProfileError(f"{self.name}.{k}: unknown parameter; known: {', '.join(sorted(self.defaults))}")
             merged[k] = v
         for k, v in merged.items():
-            self.ranges[k] = self.parse_param(k, v)
-
-    def parse_param(self, key: str, spec: Any) -> Range:
-        return Range.parse(spec, f"{self.name}.{key}")
+            if _is_setting(self.defaults[k]):
+                self.settings[k] = _setting(f"{self.name}.{k}", v, self.defaults[k])
+            else:
+                self.ranges[k] = Range.parse(v, f"{self.name}.{k}")
 
     # hooks, called by GraspDiceEnv through RandomizerSet
     def on_load_scene(self, env, rng: np.random.Generator) -> None: ...
@@ -150,7 +159,25 @@ class Randomizer:
         return rgb
 
     def spec(self) -> dict[str, Any]:
-        return {k: r.to_spec() for k, r in self.ranges.items()}
+        return {**{k: r.to_spec() for k, r in self.ranges.items()}, **self.settings}
+
+
+def _is_setting(default: Any) -> bool:
+    return isinstance(default, (bool, int, float, str))
+
+
+def _setting(key: str, value: Any, default: Any):
+    """A profile's value for a setting, as the default's type."""
+    kind = type(default)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ProfileError(f"{key}: expected a string, got {value!r}")
+        return value
+    if isinstance(value, (list, tuple, dict)) or isinstance(value, str) or (kind is not bool and isinstance(value, bool)):
+        raise ProfileError(f"{key}: a single {kind.__name__} (this setting is not sampled), got {value!r}")
+    if kind is int and float(value) != int(value):
+        raise ProfileError(f"{key}: expected a whole number, got {value!r}")
+    return kind(value)
 
 
 @dataclass

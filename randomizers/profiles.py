@@ -20,19 +20,19 @@ from .core import ProfileError, RandomizerSet
 
 LIGHT = {
     "texture": dict(table_pattern={"choice": ["solid", "noise"]}, floor_pattern={"choice": ["solid"]},
-                    color=[0.3, 0.8], roughness=[0.6, 1.0], metallic=0.0, specular=[0.0, 0.3],
+                    color=[0.3, 0.8], roughness=[0.6, 1.0], metallic={"fixed": 0.0}, specular=[0.0, 0.3],
                     robot_grey=[0.7, 0.9], robot_tint=[-0.02, 0.02]),
     "lighting": dict(ambient=[0.25, 0.45], ambient_tint=[0.95, 1.05], directional_count={"choice": [1]},
                      point_count={"choice": [0]}, spot_count={"choice": [0]}, elevation=[1.0, 1.5],
                      temperature=[4500.0, 6500.0], directional_intensity=[0.6, 1.2], shadow_prob=0.0),
     "camera": dict(offset_xyz=[-0.003, 0.003], offset_rpy=[-0.015, 0.015], fov_delta=[-0.017, 0.017],
                    exposure={"loguniform": [0.9, 1.1]}, gamma=[0.95, 1.05], white_balance=[0.97, 1.03],
-                   noise_std=[0.0, 0.01], blur_sigma=0.0, jpeg_prob=0.0),
+                   noise_std=[0.0, 0.01], blur_sigma={"fixed": 0.0}, jpeg_prob=0.0),
     "object": dict(dice_size=[0.018, 0.022], mass={"loguniform": [0.004, 0.008]}, friction=[0.6, 1.0],
                    inverted_prob=0.0, body_rgb=[0.8, 1.0], pip_rgb=[0.0, 0.15], distractors={"choice": [0, 1]}),
     "dynamics": dict(stiffness_scale={"loguniform": [0.9, 1.1]}, damping_scale={"loguniform": [0.9, 1.1]},
                      joint_friction=[0.0, 0.02], gripper_force_scale=[0.9, 1.1], action_noise_std=[0.0, 0.01],
-                     latency_prob=0.0),
+                     latency_prob={"fixed": 0.0}),
 }
 PROFILES: dict[str, dict[str, Any]] = {
     "none": {axis: "off" for axis in AXES},

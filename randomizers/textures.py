@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
+from importlib.resources import files
 from pathlib import Path
 
 import cv2
@@ -10,7 +11,8 @@ import numpy as np
 
 PATTERNS = ("solid", "checker", "stripes", "noise", "gradient", "image")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
-DICE_ATLAS = Path(__file__).resolve().parents[1] / "tasks" / "assets" / "dice" / "dice.png"
+# through the package's resources (not the source tree), and without importing s2r.tasks (the simulator)
+DICE_ATLAS = files("s2r").joinpath("tasks", "assets", "dice", "dice.png")
 
 
 def procedural(kind: str, c1, c2, scale: float, angle: float, seed: int, size: int = 128,

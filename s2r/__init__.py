@@ -1,13 +1,8 @@
 """s2r: sim-to-real transfer for vision-based grasping (Kinova Gen3, ManiSkill3).
 
-``import s2r`` registers GraspDice-v1 with gymnasium when ManiSkill is installed. On a robot's computer without
-ManiSkill or SAPIEN, ``s2r.deploy`` and ``s2r.gap`` still import.
+``import s2r`` is light: no simulator. ``import s2r.tasks`` (or ``s2r.envs``, or the CLI commands that run the
+simulator) registers GraspDice-v1 with gymnasium; ``s2r.contract``, ``s2r.models``, ``s2r.deploy`` and ``s2r.gap``
+run on a robot's computer without ManiSkill or SAPIEN.
 """
 
-__version__ = "0.1.0"
-
-try:
-    from s2r import tasks as _tasks  # noqa: F401  (registers GraspDice-v1 and kinova_gen3)
-except ImportError as e:  # a deployment install without the simulator
-    if (e.name or "").split(".")[0] not in ("mani_skill", "sapien"):
-        raise
+__version__ = "0.2.0"

@@ -17,8 +17,8 @@ os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
 COMMANDS = {
     "preview": ("s2r.preview", "PreviewConfig"),
     "demos": ("s2r.demos", "DemosConfig"),
-    "train": ("s2r.train.ppo", "TrainConfig"),
-    "eval": ("s2r.train.evaluate", "EvalConfig"),
+    "train": ("s2r.train.loop", "TrainConfig"),
+    "eval": ("s2r.evaluate", "EvalConfig"),
     "export": ("s2r.export", "ExportConfig"),
     "record": ("s2r.record", "RecordConfig"),
     "replay": ("s2r.deploy.replay", "ReplayConfig"),
@@ -29,10 +29,7 @@ def _load(name: str) -> tuple[type, Callable]:
     import importlib
 
     module = importlib.import_module(COMMANDS[name][0])
-    cls = getattr(module, COMMANDS[name][1], None)
-    if cls is None:  # configs that live beside the trainer
-        cls = getattr(importlib.import_module("s2r.train.config"), COMMANDS[name][1])
-    return cls, module.run
+    return getattr(module, COMMANDS[name][1]), module.run
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from s2r.progress import tqdm
 
+from s2r.config import EnvConfig, EnvFlags, to_dict
 from s2r.io import write_json
+from s2r.progress import tqdm
 
 
 @dataclass
@@ -21,28 +22,23 @@ class DemosConfig:
     episodes: int = 100
     seed: int = 0
     """episode k is the reset with seed + k"""
-    profile: str = "full"
-    control_mode: str = "pd_ee_waypoint"
-    obs_mode: str = "rgb"
-    max_episode_steps: int = 8
-    image_size: int = 64
+    env: EnvFlags = field(default_factory=EnvConfig)
+    """the env the demos are recorded in (by default the training recipe's)"""
     name: str = "demos"
 
 
 def run(cfg: DemosConfig) -> dict:
     from mani_skill.utils.wrappers.record import RecordEpisode
 
-    from s2r.envs import EnvConfig, make_env
+    from s2r.envs import make_env
     from s2r.errors import UserError
     from s2r.randomizers import ProfileError, to_jsonable
     from s2r.tasks import DiceExpert
 
     if cfg.episodes < 1:
         raise UserError(f"--episodes {cfg.episodes}: need at least one episode")
-    ecfg = EnvConfig(obs_mode=cfg.obs_mode, control_mode=cfg.control_mode, max_episode_steps=cfg.max_episode_steps,
-                     image_size=cfg.image_size, profile=cfg.profile)
     try:
-        env = make_env(ecfg)
+        env = make_env(cfg.env)
     except ProfileError as e:
         raise UserError(str(e)) from None
     out = Path(cfg.out)
@@ -54,7 +50,7 @@ def run(cfg: DemosConfig) -> dict:
     for k in bar:
         _, info = env.reset(seed=cfg.seed + k)
         randomization.append(to_jsonable({a: {p: v[0] for p, v in d.items()} for a, d in info.get("randomization", {}).items()}))
-        for _ in range(cfg.max_episode_steps):
+        for _ in range(cfg.env.max_episode_steps):
             _, _, term, trunc, info = env.step(expert.act())
             if bool(term.any() or trunc.any()):
                 break
@@ -67,8 +63,7 @@ def run(cfg: DemosConfig) -> dict:
     for ep, r, s in zip(meta["episodes"], randomization, successes):
         ep["randomization"] = r
         ep["expert_success"] = s
-    meta["s2r"] = dict(profile=cfg.profile, control_mode=cfg.control_mode, obs_mode=cfg.obs_mode,
-                       max_episode_steps=cfg.max_episode_steps, image_size=cfg.image_size, seed=cfg.seed)
+    meta["s2r"] = dict(env=to_dict(cfg.env), seed=cfg.seed)
     write_json(meta_path, meta)
     return dict(episodes=cfg.episodes, success_rate=float(np.mean(successes)), h5=str(out / f"{cfg.name}.h5"),
                 json=str(meta_path))

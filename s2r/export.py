@@ -2,7 +2,8 @@
 
     BUNDLE/policy.pt           TorchScript: forward(image uint8 [B,H,W,C], state [B,S]) -> action [B,A]
                                (controller units), plus normalized(), features(), feature_maps(), value(), sample()
-    BUNDLE/policy.json         what the policy expects and emits (schema s2r.policy/1, docs/policy_json.md)
+    BUNDLE/policy.json         what the policy expects and emits, generated from s2r.contract (schema s2r.policy/2,
+                               docs/policy_json.md)
     BUNDLE/sim_reference.npz   statistics of simulated frames under the training randomization, for the gap
     BUNDLE/policy.onnx         with --format onnx (forward only), checked with onnxruntime when installed
 """
@@ -19,9 +20,11 @@ import torch
 import torch.nn as nn
 
 import s2r
+from s2r import contract
+from s2r.config import EnvConfig, to_dict
 from s2r.deploy.bundle import SCHEMA, sha256
 from s2r.io import write_bytes, write_json
-from s2r.models import ActorCritic, decide
+from s2r.models import ActorCritic, decide, keep_in_workspace
 
 
 @dataclass
@@ -37,12 +40,14 @@ class ExportConfig:
     """simulated episodes (policy acting, training randomization) behind sim_reference.npz"""
     reference_seed: int = 2_000_000
     num_envs: int = 2
+    torch_threads: int = 2
 
 
 class DeployPolicy(nn.Module):
-    """The training modules themselves (preprocess, encoder, actor, critic), with the controller's scaling."""
+    """The training modules themselves (preprocess, encoder, actor, critic), with the controller's scaling and the
+    workspace limits the simulator enforced in training (``s2r.contract``)."""
 
-    def __init__(self, agent: ActorCritic, pos_scale: float, rot_scale: float, priv_mean: torch.Tensor):
+    def __init__(self, agent: ActorCritic, scale: np.ndarray, priv_mean: torch.Tensor):
         super().__init__()
         self.preprocess = agent.preprocess
         self.encoder = agent.encoder
@@ -52,8 +57,10 @@ class DeployPolicy(nn.Module):
         self.asymmetric_critic = agent.asymmetric_critic
         self.register_buffer("log_std", agent.log_std.detach().clone())
         # normalized action -> controller units: position (m), rotation (rad, ManiSkill's sign), gripper as is
-        self.register_buffer("scale", torch.tensor([pos_scale] * 3 + [rot_scale] * 3 + [1.0]))
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32).clone())
         self.register_buffer("priv_mean", priv_mean.float().clone())
+        self.pos_bound, self.floor_z, self.reach = float(scale[0]), float(contract.FLOOR_Z), float(contract.REACH)
+        self.tcp_x = contract.STATE.index("tcp_pose.x")
 
     @torch.jit.export
     def feature_maps(self, image: torch.Tensor) -> torch.Tensor:
@@ -71,9 +78,10 @@ class DeployPolicy(nn.Module):
 
     @torch.jit.export
     def normalized(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """Deterministic action in [-1, 1] per dimension (what the simulator's controller takes); the gripper is
-        +1 (open) or -1 (close)."""
-        return decide(self.head(self.feature_maps(image), state))
+        """Deterministic action in [-1, 1] per dimension (what the simulator's controller takes), inside the
+        workspace (floor, reach) from the state's tcp position; the gripper is +1 (open) or -1 (close)."""
+        a = decide(self.head(self.feature_maps(image), state))
+        return keep_in_workspace(a, state[:, self.tcp_x:self.tcp_x + 3], self.pos_bound, self.floor_z, self.reach)
 
     def to_controller(self, a: torch.Tensor) -> torch.Tensor:
         rot = a[:, 3:6]
@@ -87,7 +95,9 @@ class DeployPolicy(nn.Module):
     @torch.jit.export
     def sample(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         mean = self.head(self.feature_maps(image), state)
-        return self.to_controller((mean + torch.randn_like(mean) * self.log_std.exp()).clamp(-1.0, 1.0))
+        a = (mean + torch.randn_like(mean) * self.log_std.exp()).clamp(-1.0, 1.0)
+        return self.to_controller(keep_in_workspace(a, state[:, self.tcp_x:self.tcp_x + 3], self.pos_bound,
+                                                    self.floor_z, self.reach))
 
     @torch.jit.export
     def value_from_maps(self, maps: torch.Tensor, state: torch.Tensor, priv: torch.Tensor) -> torch.Tensor:
@@ -103,44 +113,28 @@ class DeployPolicy(nn.Module):
         return self.value_from_maps(self.feature_maps(image), state, priv)
 
 
-def load_agent(ckpt: dict) -> tuple[ActorCritic, dict]:
-    from s2r.train.config import TrainConfig
-    from s2r.train.ppo import build_agent
-
-    cfg_d = dict(ckpt["config"])
-    cfg = TrainConfig(**{k: v for k, v in cfg_d.items() if k in TrainConfig.__dataclass_fields__})
-    shapes = ckpt["obs_space"]
-
-    class _Box:
-        def __init__(self, shape):
-            self.shape = tuple(shape)
-
-    agent = build_agent(cfg, {k: _Box(v) for k, v in shapes.items()})
-    agent.load_state_dict(ckpt["model"])
-    agent.eval()
-    return agent, cfg_d
-
-
-def policy_meta(cfg: dict, ckpt: dict, agent: ActorCritic, env_info: dict) -> dict:
-    from s2r.envs.wrappers import ACTION_LAYOUT, STATE_LAYOUT
-
-    size = cfg["image_size"]
+def policy_meta(env: EnvConfig, ckpt: dict, env_info: dict) -> dict:
+    """policy.json: the contract's layouts, scaling, gripper mapping and workspace, with this policy's settings."""
+    size = env.image_size
     fovy = env_info["fovy"]
     focal = size / 2 / np.tan(fovy / 2)
-    channels = 4 if cfg["use_depth"] else 3
+    channels = 4 if env.use_depth else 3
+    period = 1.0 / env_info["control_freq"]
     return {
         "schema": SCHEMA,
         "s2r_version": s2r.__version__,
-        "task": "GraspDice-v1",
+        "task": env.env_id,
         "robot": "kinova_gen3",
-        "controller": cfg["control_mode"],
+        "controller": env.control_mode,
         "control_freq_hz": env_info["control_freq"],
-        "decision_period_s": 1.0 / env_info["control_freq"],
-        "max_episode_steps": cfg["max_episode_steps"],
+        "decision_period_s": period,
+        "max_episode_steps": env.max_episode_steps,
+        "env": to_dict(env),
         "observation": {
             "image": {
-                "camera": "hand_camera",
-                "frame": "camera_color_frame (Kinova vision module colour sensor; optical: x right, y down, z forward)",
+                "camera": contract.CAMERA,
+                "frame": f"{contract.CAMERA_FRAME} (Kinova vision module colour sensor; optical: x right, y down, "
+                         "z forward)",
                 "height": size, "width": size, "channels": channels, "dtype": "uint8",
                 "color_order": "RGB" + ("D" if channels == 4 else ""),
                 "fov_y_rad": fovy, "fov_x_rad": fovy,
@@ -148,48 +142,32 @@ def policy_meta(cfg: dict, ckpt: dict, agent: ActorCritic, env_info: dict) -> di
                 "crop": "centre crop to this field of view and a square aspect, then resize (s2r.deploy.adapt)",
                 "depth_units": "mm (uint16 as 4th channel)" if channels == 4 else None,
             },
-            "state": {"dim": len(STATE_LAYOUT), "layout": STATE_LAYOUT,
-                      "units": "rad for revolute joints, m for fingers and positions, quaternion wxyz; "
-                               "tcp_pose in the robot base frame"},
+            "state": {**contract.STATE.as_json(), "joint_aliases": contract.JOINT_ALIASES,
+                      "frame": "tcp_pose in the robot base frame, quaternion wxyz"},
         },
-        "action": {
-            "dim": len(ACTION_LAYOUT), "layout": ACTION_LAYOUT,
-            "units": ["m", "m", "m", "rad", "rad", "rad", "command"],
-            "bounds": {"low": (-np.abs(agent_scale(env_info))).tolist(), "high": np.abs(agent_scale(env_info)).tolist()},
-            "scale_from_normalized": agent_scale(env_info).tolist(),
-            "meaning": "end-effector (tcp) delta in the base frame: translation, then XYZ-Euler rotation "
-                       "(ManiSkill's root-aligned body rotation; its sign convention), applied as one waypoint "
-                       f"tracked for {1.0 / env_info['control_freq']:.2f} s; gripper -1 closes, +1 opens "
-                       "(target opening = (g + 1) / 2 * 85 mm)",
-        },
-        "randomization_profile": cfg["profile"],
+        "action": contract.action_json(env.control_mode, period),
+        "workspace": contract.workspace_json(),
+        "randomization_profile": env.profile,
         "training": {"global_step": ckpt["global_step"], "update": ckpt["update"],
                      "eval_success_rate": ckpt.get("eval_success_rate"), "best_eval_success_rate": ckpt.get("best"),
-                     "reward_mode": cfg["reward_mode"], "seed": cfg["seed"]},
-        "methods": {"forward": "action (controller units)", "normalized": "action in [-1, 1]",
+                     "reward_mode": env.reward_mode, "seed": ckpt["config"].get("seed")},
+        "methods": {"forward": "action (controller units), inside the workspace",
+                    "normalized": "action in [-1, 1], inside the workspace",
                     "features": "encoder embedding [B, F]", "feature_maps": "[B, F, h, w]",
                     "value": "critic value (privileged inputs at their sim mean)", "sample": "stochastic action"},
         "files": {"policy.pt": "TorchScript", "sim_reference.npz": "simulated-frame statistics for s2r replay"},
     }
 
 
-def agent_scale(env_info: dict) -> np.ndarray:
-    """Normalized action -> controller units, as the controller applies it (ManiSkill scales rotation by its
-    negative lower bound, hence the minus)."""
-    return np.array([env_info["pos_bound"]] * 3 + [-env_info["rot_bound"]] * 3 + [1.0], np.float32)
-
-
-def sim_reference(agent: ActorCritic, cfg: dict, episodes: int, seed: int, num_envs: int):
+def sim_reference(agent: ActorCritic, env: EnvConfig, episodes: int, seed: int, num_envs: int):
     """Run the policy in the simulator under its training randomization; keep what the gap needs."""
-    from s2r.envs.vector import make_vector_env
-    from s2r.train.common import image_input, to_torch
-    from s2r.train.config import TrainConfig
-    from s2r.train.ppo import env_config
+    from s2r.envs.vector import make_vector_env, to_torch
+    from s2r.gap import ColorStats
+    from s2r.models import image_input
 
-    tc = TrainConfig(**{k: v for k, v in cfg.items() if k in TrainConfig.__dataclass_fields__})
-    envs = make_vector_env(env_config(tc), num_envs)
+    envs = make_vector_env(env, num_envs)
     feats, actions, frames, privs, states = [], [], [], [], []
-    hist = np.zeros((3, 32), np.int64)
+    color = ColorStats()
     done_eps = 0
     obs, _ = envs.reset(seed=[seed + i for i in range(num_envs)])
     with torch.no_grad():
@@ -201,21 +179,17 @@ def sim_reference(agent: ActorCritic, cfg: dict, episodes: int, seed: int, num_e
             actions.append(a.numpy())
             privs.append(o["priv"].numpy())
             states.append(o["state"].numpy())
-            rgb = obs["rgb"]
             if len(frames) < 64:
-                frames.extend(list(rgb))
-            for c in range(3):
-                hist[c] += np.bincount((rgb[..., c].reshape(-1) // 8).astype(np.int64), minlength=32)
+                frames.extend(list(obs["rgb"]))
+            color.update(obs["rgb"])
             obs, _, term, trunc, info = envs.step(a.numpy())
             done_eps += int((term | trunc).sum())
     info = envs.call("env_info")[0]
     envs.close()
-    F = np.concatenate(feats)
-    A = np.concatenate(actions)
+    F, A = np.concatenate(feats), np.concatenate(actions)
     ref = dict(
         feature_mean=F.mean(0), feature_cov=np.cov(F, rowvar=False), feature_sample=F[:1024],
-        color_hist=hist, color_mean=np.stack(frames).reshape(-1, 3).mean(0) / 255.0,
-        color_std=np.stack(frames).reshape(-1, 3).std(0) / 255.0,
+        color_hist=color.hist, color_mean=color.mean, color_std=color.std,
         action_mean=A.mean(0), action_std=A.std(0), action_sample=A[:1024],
         frames=np.stack(frames[:64]).astype(np.uint8), priv_mean=np.concatenate(privs).mean(0),
         state_mean=np.concatenate(states).mean(0), n_frames=np.array(len(F)),
@@ -224,17 +198,17 @@ def sim_reference(agent: ActorCritic, cfg: dict, episodes: int, seed: int, num_e
 
 
 def run(cfg: ExportConfig) -> dict:
+    from s2r.checkpoint import load_agent, load_checkpoint
     from s2r.errors import UserError
-    from s2r.train.common import load_checkpoint
 
+    torch.set_num_threads(cfg.torch_threads)
     ckpt = load_checkpoint(cfg.checkpoint)
-    agent, tcfg = load_agent(ckpt)
+    agent, env = load_agent(ckpt)
     out = Path(cfg.out)
     if cfg.reference_episodes < 1:
         raise UserError(f"--reference-episodes {cfg.reference_episodes}: need at least one")
-    ref, env_info = sim_reference(agent, tcfg, cfg.reference_episodes, cfg.reference_seed, cfg.num_envs)
-    scale = agent_scale(env_info)
-    eager = DeployPolicy(agent, float(scale[0]), float(scale[3]), torch.as_tensor(ref["priv_mean"])).eval()
+    ref, env_info = sim_reference(agent, env, cfg.reference_episodes, cfg.reference_seed, cfg.num_envs)
+    eager = DeployPolicy(agent, contract.action_scale(env.control_mode), torch.as_tensor(ref["priv_mean"])).eval()
     module = torch.jit.script(eager)
     buf = io.BytesIO()
     torch.jit.save(module, buf)
@@ -242,7 +216,7 @@ def run(cfg: ExportConfig) -> dict:
     npz = io.BytesIO()
     np.savez_compressed(npz, **ref)
     write_bytes(out / "sim_reference.npz", npz.getvalue())
-    meta = policy_meta(tcfg, ckpt, agent, env_info)
+    meta = policy_meta(env, ckpt, env_info)
     meta["policy_sha256"] = sha256(out / "policy.pt")
     if cfg.format == "onnx":
         meta["files"]["policy.onnx"] = export_onnx(eager, module, out / "policy.onnx", meta)

@@ -59,7 +59,33 @@ def _default(o: Any):
 
 
 def write_json(path: str | Path, obj: Any) -> Path:
-    return write_text(path, json.dumps(obj, indent=2, default=_default) + "\n")
+    """Strict JSON (what jq and JSON.parse read): a NaN or an infinity is refused, naming where it is; write
+    ``null`` beside a reason instead."""
+    try:
+        text = json.dumps(obj, indent=2, default=_default, allow_nan=False)
+    except ValueError:
+        raise ValueError(f"{path}: not strict JSON, a non-finite number at {_first_nonfinite(obj) or '?'}; "
+                         "write null and say why") from None
+    return write_text(path, text + "\n")
+
+
+def _first_nonfinite(obj: Any, where: str = "") -> str | None:
+    import math
+
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    elif isinstance(obj, np.ndarray):
+        items = enumerate(obj.tolist())
+    else:
+        v = obj.item() if isinstance(obj, np.generic) else obj
+        return where or "the top level" if isinstance(v, float) and not math.isfinite(v) else None
+    for k, v in items:
+        hit = _first_nonfinite(v, f"{where}.{k}" if where else str(k))
+        if hit:
+            return hit
+    return None
 
 
 def write_png(path: str | Path, rgb: np.ndarray) -> Path:
@@ -73,10 +99,10 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
     return write_bytes(path, buf.tobytes())
 
 
-def savefig(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Save a matplotlib figure atomically as PNG."""
+def savefig(fig, path: str | Path, dpi: int = 110, tight: bool = True) -> Path:
+    """Save a matplotlib figure atomically as PNG (``tight``: trim to the drawn area, one more layout pass)."""
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
     return write_bytes(path, buf.getvalue())

@@ -6,11 +6,14 @@ adapter feeds it. uint8 ``[B, H, W, C]`` in, normalized float ``[B, C, h, w]`` a
 
 from __future__ import annotations
 
-from typing import Optional
+from dataclasses import dataclass
+from typing import Literal, Optional
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+from s2r import contract
 
 # Per-channel statistics of GraspDice wrist frames under the `full` profile (rounded), RGB then depth (m).
 RGB_MEAN = (0.45, 0.42, 0.40)
@@ -139,6 +142,25 @@ class HeadingFrame(nn.Module):
         return torch.cat([torch.stack([c * x - s * y, s * x + c * y], dim=1), v[:, 2:]], dim=1)
 
 
+def keep_in_workspace(action: torch.Tensor, tcp_xyz: torch.Tensor, pos_bound: float, floor_z: float,
+                      reach: float) -> torch.Tensor:
+    """The workspace limits (``s2r.contract``) on a normalized action [B, >=3] from the tcp position [B, 3]: a
+    target under the floor is raised to it, one beyond the reach pulled back along the ray from the base. Only
+    the limited components change, so an action inside the workspace passes bit for bit. The simulator applies
+    it to every executed action, ``policy.pt`` to what it emits."""
+    out = action.clone()
+    lowest = ((floor_z - tcp_xyz[:, 2]) / pos_bound).clamp(max=1.0)
+    out[:, 2] = torch.maximum(out[:, 2], lowest)
+    target = tcp_xyz + out[:, :3] * pos_bound
+    dist = torch.linalg.vector_norm(target, dim=1)
+    far = (dist > reach).unsqueeze(1)
+    # branch-free (ONNX export traces it): the pulled-back target is computed for all, kept where too far
+    pulled = target * (reach / dist.clamp(min=1e-9)).unsqueeze(1)
+    back = ((pulled - tcp_xyz) / pos_bound).clamp(-1.0, 1.0)
+    out[:, :3] = torch.where(far, back, out[:, :3])
+    return out
+
+
 def decide(mean: torch.Tensor) -> torch.Tensor:
     """The deterministic action: the mean clipped to [-1, 1], the gripper (last) a decision, +1 open or -1 close.
 
@@ -196,3 +218,37 @@ class ActorCritic(nn.Module):
     def forward(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Deterministic action (see decide)."""
         return decide(self.actor_mean(self.features(image), state))
+
+
+@dataclass
+class ModelConfig:
+    """The policy's architecture (nested in TrainConfig; stored in checkpoints to rebuild the network)."""
+
+    asymmetric_critic: bool = True
+    """the critic also sees privileged state (dice pose, grasp); the actor never does"""
+    context_head: bool = False
+    """predict objectness and grippability from the image (loss weight context_coef)"""
+    encoder_pool: Literal["keypoints", "moments", "avg"] = "keypoints"
+    """the encoder's pooling: global average of its last maps plus per-map soft-argmax keypoints (or first
+    moments, or the average alone)"""
+    heading_frame: bool = True
+    """the actor's position action (and the auxiliary target) in the tcp's heading frame, turned into the root
+    frame from the proprioception's tcp quaternion (the camera turns with the gripper's yaw)"""
+    log_std_init: float = -2.3
+    """exploration noise (std 0.1 of the normalized action, 1.5 cm per waypoint): precise grasps need little"""
+
+
+def build_agent(model: ModelConfig, image_size: int, use_depth: bool) -> ActorCritic:
+    """The network of a config, with the contract's layouts for its input and output sizes."""
+    return ActorCritic(
+        state_dim=len(contract.STATE), action_dim=len(contract.ACTION), priv_dim=len(contract.PRIV),
+        image_size=image_size, channels=4 if use_depth else 3, asymmetric_critic=model.asymmetric_critic,
+        context_head=model.context_head, log_std_init=model.log_std_init, pool=model.encoder_pool,
+        heading_index=contract.STATE.index("tcp_pose.qw") if model.heading_frame else -1)
+
+
+def image_input(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The policy's camera input from an observation batch: RGB, or RGB + depth (mm) as a 4th channel."""
+    if "depth" in obs:
+        return torch.cat([obs["rgb"].to(torch.int32), obs["depth"].to(torch.int32)], dim=-1)
+    return obs["rgb"]

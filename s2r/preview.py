@@ -72,6 +72,7 @@ def render_frames(profile: str, axes: Optional[str], seeds: list[int], size: int
     """Wrist frames and sampled parameters for each seed (each reset rebuilt from its own seed)."""
     import gymnasium as gym
 
+    import s2r.tasks  # noqa: F401  (registers GraspDice-v1)
     from s2r.randomizers import to_jsonable
 
     env = gym.make("GraspDice-v1", obs_mode="rgb", control_mode="pd_ee_delta_pose",

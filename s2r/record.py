@@ -8,12 +8,15 @@ the scripted expert, or by an exported bundle with ``--policy``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Optional
 
 import cv2
 import numpy as np
+
+from s2r import contract
+from s2r.config import EnvConfig, EnvFlags
 from s2r.progress import tqdm
 
 IMAGE_TOPIC = "/hand_camera/color/image_raw/compressed"
@@ -28,15 +31,16 @@ class RecordConfig:
     """the .mcap file to write"""
     episodes: int = 4
     seed: int = 0
-    profile: str = "full"
+    env: EnvFlags = field(default_factory=EnvConfig)
+    """the env recorded in (its image_size is the policy's; the log's frames are rendered at log_size)"""
     policy: Optional[Path] = None
     """drive the episodes with this bundle (default: the scripted expert)"""
-    image_size: int = 256
+    log_size: int = 256
     """rendered size of the logged frames (a real camera logs more pixels than the policy takes)"""
     jpeg_quality: int = 90
-    control_mode: str = "pd_ee_waypoint"
-    max_episode_steps: int = 12
     compression: str = "zstd"
+    torch_threads: int = 2
+    """threads of the bundle's inference (with --policy)"""
 
 
 def run(cfg: RecordConfig) -> dict:
@@ -44,9 +48,8 @@ def run(cfg: RecordConfig) -> dict:
     from mcap_ros2.writer import Writer
 
     from s2r.deploy import BundleError, load_policy
-    from s2r.deploy.ros2msgs import SCHEMAS, header
-    from s2r.envs import EnvConfig, make_env
-    from s2r.envs.wrappers import JOINTS
+    from s2r.deploy.ros2msgs import SCHEMAS
+    from s2r.envs import make_env
     from s2r.errors import UserError
     from s2r.randomizers import ProfileError
     from s2r.tasks import DiceExpert
@@ -54,21 +57,19 @@ def run(cfg: RecordConfig) -> dict:
     if cfg.episodes < 1:
         raise UserError(f"--episodes {cfg.episodes}: need at least one")
     policy = None
+    torch.set_num_threads(cfg.torch_threads)
     if cfg.policy is not None:
         try:
             policy = load_policy(cfg.policy, with_reference=False)
         except BundleError as e:
             raise UserError(str(e)) from None
-    ecfg = EnvConfig(obs_mode="rgb", control_mode=cfg.control_mode, max_episode_steps=cfg.max_episode_steps,
-                     image_size=cfg.image_size, profile=cfg.profile)
     try:
-        env = make_env(ecfg)
+        env = make_env(replace(cfg.env, obs_mode="rgb", image_size=cfg.log_size))
     except ProfileError as e:
         raise UserError(str(e)) from None
     u = env.unwrapped
     expert = DiceExpert(env)
-    arm = u.agent.controller.controllers["arm"].config
-    scale = np.array([np.max(arm.pos_upper)] * 3 + [-np.max(np.abs(arm.rot_lower))] * 3 + [1.0])
+    scale = contract.action_scale(cfg.env.control_mode, np.float64)
     rc = u.hand_camera.camera._render_cameras[0]
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -82,30 +83,15 @@ def run(cfg: RecordConfig) -> dict:
         bar = tqdm(range(cfg.episodes), desc="record", unit="ep")
         for ep in bar:
             obs, info = env.reset(seed=cfg.seed + ep)
-            for step in range(cfg.max_episode_steps + 1):
+            for step in range(cfg.env.max_episode_steps + 1):
                 rgb = obs["sensor_data"]["hand_camera"]["rgb"][0].cpu().numpy()
-                h = header(t_ns, "camera_color_frame")
-                K = rc.get_intrinsic_matrix()
-                w.write_message(INFO_TOPIC, sch["sensor_msgs/msg/CameraInfo"], {
-                    "header": h, "height": cfg.image_size, "width": cfg.image_size, "distortion_model": "plumb_bob",
-                    "d": [0.0] * 5, "k": K.reshape(-1).tolist(), "r": np.eye(3).reshape(-1).tolist(),
-                    "p": np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(), "binning_x": 0, "binning_y": 0,
-                    "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
-                    log_time=t_ns, publish_time=t_ns)
-                ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
-                w.write_message(IMAGE_TOPIC, sch["sensor_msgs/msg/CompressedImage"],
-                                {"header": h, "format": "rgb8; jpeg compressed bgr8", "data": jpg.tobytes()},
-                                log_time=t_ns, publish_time=t_ns)
-                q = u.agent.robot.get_qpos()[0].cpu().numpy().astype(float)
-                w.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
-                    "header": header(t_ns, "base_link"), "name": JOINTS, "position": q.tolist(),
-                    "velocity": u.agent.robot.get_qvel()[0].cpu().numpy().astype(float).tolist(), "effort": []},
-                    log_time=t_ns, publish_time=t_ns)
+                write_observation(w, sch, t_ns, rgb, rc.get_intrinsic_matrix(), u.agent.robot, cfg)
                 frames += 1
-                if step == cfg.max_episode_steps:
+                if step == cfg.env.max_episode_steps:
                     break
                 if policy is not None:
-                    state = torch.cat([obs["agent"]["qpos"][0], obs["extra"]["tcp_pose"][0]]).cpu().numpy()
+                    state = contract.state_vector(obs["agent"]["qpos"][0].cpu().numpy(),
+                                                  obs["extra"]["tcp_pose"][0].cpu().numpy())
                     small = cv2.resize(rgb, (policy.image_shape[1], policy.image_shape[0]), interpolation=cv2.INTER_AREA)
                     a_ctrl = policy.act(small, state)[0]
                     action = a_ctrl / scale
@@ -125,3 +111,25 @@ def run(cfg: RecordConfig) -> dict:
     tmp.replace(out)
     env.close()
     return dict(out=str(out), episodes=cfg.episodes, frames=frames, bytes=out.stat().st_size)
+
+
+def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig) -> None:
+    """One frame of the log: CameraInfo, the JPEG CompressedImage and the JointState, all stamped t_ns."""
+    from s2r.deploy.ros2msgs import header
+
+    h = header(t_ns, contract.CAMERA_FRAME)
+    w.write_message(INFO_TOPIC, sch["sensor_msgs/msg/CameraInfo"], {
+        "header": h, "height": cfg.log_size, "width": cfg.log_size, "distortion_model": "plumb_bob",
+        "d": [0.0] * 5, "k": K.reshape(-1).tolist(), "r": np.eye(3).reshape(-1).tolist(),
+        "p": np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(), "binning_x": 0, "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
+        log_time=t_ns, publish_time=t_ns)
+    ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+    w.write_message(IMAGE_TOPIC, sch["sensor_msgs/msg/CompressedImage"],
+                    {"header": h, "format": "rgb8; jpeg compressed bgr8", "data": jpg.tobytes()},
+                    log_time=t_ns, publish_time=t_ns)
+    q = robot.get_qpos()[0].cpu().numpy().astype(float)
+    w.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
+        "header": header(t_ns, "base_link"), "name": contract.JOINTS, "position": q.tolist(),
+        "velocity": robot.get_qvel()[0].cpu().numpy().astype(float).tolist(), "effort": []},
+        log_time=t_ns, publish_time=t_ns)

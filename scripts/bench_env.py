@@ -17,7 +17,7 @@ import gymnasium as gym
 import mani_skill.envs  # noqa: F401  (registers PickCube-v1)
 import numpy as np
 
-import s2r  # noqa: F401  (registers GraspDice-v1)
+import s2r.tasks  # noqa: F401  (registers GraspDice-v1)
 
 
 def triangles(env) -> int:
@@ -33,8 +33,10 @@ def triangles(env) -> int:
 
 
 def bench(env_id: str, steps: int, **kwargs) -> dict:
+    # the same episode length for both (PickCube's registered 50): resets are part of what is timed, and
+    # GraspDice-v1 registers the recipe's 12 decisions
     env = gym.make(env_id, obs_mode="rgb", sim_backend="cpu", render_backend="cpu",
-                   sensor_configs=dict(width=64, height=64), **kwargs)
+                   sensor_configs=dict(width=64, height=64), max_episode_steps=50, **kwargs)
     env.reset(seed=0)
     env.action_space.seed(0)
     for _ in range(10):  # warm-up

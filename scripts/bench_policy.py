@@ -20,7 +20,7 @@ import torch
 
 def default_bundle(tmp: Path) -> Path:
     from s2r.export import ExportConfig, run
-    from s2r.train.ppo import init_checkpoint
+    from s2r.checkpoint import init_checkpoint
 
     ckpt = init_checkpoint(tmp / "ckpt.pt")
     run(ExportConfig(checkpoint=ckpt, out=tmp / "bundle", reference_episodes=4))

@@ -15,7 +15,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import s2r  # noqa: F401
+import s2r.tasks  # noqa: F401  (registers GraspDice-v1)
 
 
 def bench(profile: str, episodes: int, steps: int) -> dict:

@@ -60,7 +60,7 @@ def pickcube_venv(k: int):
 
 def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float]:
     from s2r.train.config import TrainConfig
-    from s2r.train.ppo import run
+    from s2r.train.loop import run
 
     d = tmp / f"k{k}"
     run(TrainConfig(run_dir=d, num_envs=k, total_steps=64 * k * updates, demo_episodes=4, bc_epochs=1,
@@ -71,7 +71,7 @@ def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float]:
 
 
 def main() -> None:
-    from s2r.envs import EnvConfig
+    from s2r.config import EnvConfig
     from s2r.envs.vector import make_vector_env
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -13,7 +13,7 @@ Written to be imitated from the camera, not only to succeed (DAgger queries it o
   cannot tell apart (a threshold switch made cloned policies hover, averaging "go down" and "go back up");
 - near the bottom (tcp under 3 cm above the grasp, within 3.5 cm of it) the target is the grasp itself: the
   open fingers straddle the dice's row, so a short miss is corrected sideways, not by backing up the funnel
-  (there its blend of grasp and look pose cancelled to a ~0 label, and cloned policies stalled 2 cm short);
+  (there its blend of grasp and look pose cancelled to a ~0 label: cloned policies stalled short of the dice);
 - at the bottom the dice is out of view, so what the expert does there hangs on proprioception and on the dice
   being out of view: low, open, no dice in view -> close in place (yaw held); closed on nothing (or blocked) ->
   open and rise; holding -> lift;
@@ -29,7 +29,9 @@ import numpy as np
 import torch
 from mani_skill.utils.geometry.rotation_conversions import matrix_to_euler_angles, quaternion_to_matrix
 
-EE_MODES = ("pd_ee_delta_pose", "pd_ee_target_delta_pose", "pd_ee_waypoint")
+from s2r import contract
+
+EE_MODES = tuple(contract.EE_BOUNDS)
 
 
 def segment_distance(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -46,16 +48,15 @@ class DiceExpert:
                  max_step: float | None = None, look: bool = True, align_yaw: bool = True,
                  funnel: tuple[float, float] = (0.01, 0.03)):
         """``look``: approach through the camera-centred look pose (else straight above the dice);
-        ``align_yaw``: turn the fingers square to the dice's faces (closing on a corner fails one grasp in ten);
+        ``align_yaw``: turn the fingers square to the dice's faces (closing on a corner slips; docs/decisions.md);
         ``funnel``: distances (m) from the slide within which the target is the grasp, beyond which the look pose."""
         self.env = env.unwrapped
         mode = self.env.agent.control_mode
         if mode not in EE_MODES:
             raise ValueError(f"DiceExpert needs an end-effector control mode ({', '.join(EE_MODES)}), got {mode!r}")
-        arm = self.env.agent.controller.controllers["arm"].config
-        self.pos_bound = float(np.max(arm.pos_upper))
-        self.rot_bound = float(abs(np.max(np.abs(arm.rot_lower))))
-        self.waypoint = mode == "pd_ee_waypoint"
+        self.mode = mode
+        self.pos_bound = contract.EE_BOUNDS[mode][0]
+        self.waypoint = mode == contract.WAYPOINT_MODE
         self.pre_height, self.lift_to, self.funnel = pre_height, lift_to, funnel
         # the look pose is for a learner deciding from one image a waypoint; at 20 Hz the expert servos on the
         # state and goes straight down (a slide would take several steps, half of them out of view)
@@ -91,7 +92,7 @@ class DiceExpert:
         beta = ((r - self.funnel[0]) / (self.funnel[1] - self.funnel[0])).clamp(0, 1)
         # ... except at the bottom, where the open fingers already straddle the dice's row: there a few cm off
         # is corrected sideways at grasp height. The funnel's blend of grasp and look pose nearly cancelled there
-        # (a 2 cm miss got a ~0 label): cloned policies stalled 1.5-2.5 cm short and closed beside the dice
+        # (a 2 cm miss got a ~0 label): cloned policies stalled short and closed beside the dice
         h = torch.linalg.norm(p[:, :2] - grasp[:, :2], dim=1)
         dz = p[:, 2] - grasp[:, 2]
         bottom = ((0.03 - dz) / 0.01).clamp(0, 1) * ((0.035 - h) / 0.01).clamp(0, 1)
@@ -126,7 +127,7 @@ class DiceExpert:
         if not self.align_yaw:
             delta = torch.zeros_like(delta)
         # ... and only where the dice is big enough in the image to show its faces (below 12 cm, 8+ px): from the
-        # start view (5 px) the face yaw is noise to a learner, and those labels were two thirds of its BC error
+        # start view (5 px) the face yaw is noise to a learner, and those labels dominated its BC error
         delta[close | holding | failed | ~visible | ((p[:, 2] - d[:, 2]) > 0.12)] = 0.0
         yaw_target = yaw_now + delta
         cy, sy = torch.cos(yaw_target), torch.sin(yaw_target)
@@ -137,9 +138,5 @@ class DiceExpert:
         R_delta = R_t @ R_tcp.transpose(1, 2)  # delta in the root-aligned frame
         drot = matrix_to_euler_angles(R_delta, "XYZ") * (self.gain if not self.waypoint else 1.0)
 
-        a_pos = (dpos / self.pos_bound).clamp(-1, 1)
-        # ManiSkill scales the rotation action by rot_lower (negative), and clips it by norm
-        a_rot = drot / -self.rot_bound
-        rn = torch.linalg.norm(a_rot, dim=1, keepdim=True)
-        a_rot = a_rot / rn.clamp(min=1.0)
+        a_pos, a_rot = contract.normalize_ee_delta(dpos, drot, self.mode)
         return torch.cat([a_pos, a_rot, grip[:, None]], dim=1)

@@ -16,6 +16,10 @@ from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 from transforms3d.euler import euler2quat
 
+from s2r import contract
+from s2r.config import EnvConfig
+from s2r.models import keep_in_workspace
+
 from .kinova_gen3 import ASSET_DIR, OPTICAL_TO_SAPIEN, KinovaGen3
 
 # Seed-table rewards (the real robot's first trials), by (dice in sight, grasp air, grasped).
@@ -23,11 +27,11 @@ SEED_REWARDS = dict(off_sight=-100.0, off_sight_air=-120.0, on_sight=-10.0, on_s
 OBS_MODES = ("state", "state_dict", "none", "sensor_data", "rgb", "depth", "rgbd", "rgb+segmentation",
              "rgbd+segmentation")
 REWARD_MODES = ("normalized_dense", "dense", "sparse", "seed", "none")
-WAYPOINT_MODE = "pd_ee_waypoint"
+WAYPOINT_MODE = contract.WAYPOINT_MODE
 FLOORED_MODES = ("pd_ee_waypoint", "pd_ee_delta_pose")  # translation actions relative to the current tcp
 
 
-@register_env("GraspDice-v1", max_episode_steps=50)
+@register_env("GraspDice-v1", max_episode_steps=EnvConfig.max_episode_steps)
 class GraspDiceEnv(BaseEnv):
     """
     **Task Description:**
@@ -52,8 +56,8 @@ class GraspDiceEnv(BaseEnv):
 
     **Waypoint mode:** ``control_mode="pd_ee_waypoint"``: each action is an end-effector target (up to 15 cm and
     0.5 rad from the current pose) tracked for ``waypoint_time`` seconds; use ``max_episode_steps`` 5 to 16.
-    In the end-effector delta modes a target under the workspace floor (``tcp_floor``: the fingertips 1 mm above
-    the table) is raised to it.
+    In the end-effector delta modes a target under the workspace floor (``s2r.contract.FLOOR_Z``: the fingertips
+    1 mm above the table) is raised to it, and one beyond the arm's reach (``contract.REACH``) is pulled in.
     """
 
     SUPPORTED_ROBOTS = ["kinova_gen3"]
@@ -62,13 +66,9 @@ class GraspDiceEnv(BaseEnv):
     agent: KinovaGen3
 
     lift_height = 0.05
-    table_height = 0.0  # the table top is z = 0, the robot base sits on it
-    # workspace floor for the tcp (pad centre), as a real cell's protection zone: the fingertips, 13.6 mm below
-    # it, stay 1 mm above the table. Fingers pressed onto the table cannot close: a waypoint 1.5 cm too low
-    # at the closing step cost the expert 33 of 40 grasps, and cloned policies push down there
-    tcp_floor = 0.0146
+    table_height = contract.TABLE_Z  # the robot base sits on the table top
     spawn_center = (0.50, -0.025)  # between the tcp (x 0.47) and the wrist camera (x 0.526) in the rest pose
-    privileged_dim = 7 + 3 + 1 + 1 + 1
+    privileged_dim = len(contract.PRIV)
 
     def __init__(
         self,
@@ -77,7 +77,7 @@ class GraspDiceEnv(BaseEnv):
         robot_init_qpos_noise: float = 0.02,
         dice_size: float = 0.02,
         spawn_half_size: float = 0.05,
-        waypoint_time: float = 0.5,
+        waypoint_time: float = EnvConfig.waypoint_time,
         randomization=None,
         **kwargs,
     ):
@@ -207,18 +207,30 @@ class GraspDiceEnv(BaseEnv):
             self.agent.reset(qpos)
             self.agent.robot.set_pose(sapien.Pose(p=[0, 0, self.table_height]))
 
-            half = self.dice_half_size[env_idx]
-            xyz = torch.zeros((b, 3))
-            xyz[:, 0] = self.spawn_center[0] + (torch.rand(b) * 2 - 1) * self.spawn_half_size
-            xyz[:, 1] = self.spawn_center[1] + (torch.rand(b) * 2 - 1) * self.spawn_half_size
-            xyz[:, 2] = self.table_height + half
-            yaw = torch.rand(b) * 2 * np.pi
-            tilt = torch.as_tensor(FACE_TILTS, dtype=torch.float32)[torch.randint(0, 6, (b,))]
-            self.dice.set_pose(Pose.create_from_pq(xyz, _quat_zyx(yaw, tilt[:, 1], tilt[:, 0])))
+            # the spawn's random numbers (the object axis, when on, places the dice again from its own stream)
+            ox, oy = torch.rand(b), torch.rand(b)
+            yaw, face = torch.rand(b) * 2 * np.pi, torch.randint(0, 6, (b,))
             self.dice_start_z = getattr(self, "dice_start_z", torch.zeros(self.num_envs))
-            self.dice_start_z[env_idx] = xyz[:, 2]
+        for k, i in enumerate(env_idx.tolist()):
+            offset = ((float(ox[k]) * 2 - 1) * self.spawn_half_size, (float(oy[k]) * 2 - 1) * self.spawn_half_size)
+            self.place_dice(i, offset, float(yaw[k]), int(face[k]))
         if self.randomizer is not None:
             self.randomizer.on_episode_start(self, env_idx)
+
+    def place_dice(self, i: int, offset: tuple[float, float], yaw: float, face: int) -> None:
+        """The one place the dice is put down in env ``i``: ``offset`` (m) from ``spawn_center``, resting on the
+        table with ``face`` (0-5) up, turned by ``yaw`` (rad) about z, at rest."""
+        half = float(self.dice_half_size[i])
+        z = self.table_height + half
+        pose = sapien.Pose(p=[self.spawn_center[0] + offset[0], self.spawn_center[1] + offset[1], z],
+                           q=face_quat(yaw, face))
+        objs = self.dice._objs
+        ent = objs[i] if len(objs) > 1 else objs[0]
+        ent.set_pose(pose)
+        body = ent.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+        body.set_linear_velocity([0, 0, 0])
+        body.set_angular_velocity([0, 0, 0])
+        self.dice_start_z[i] = z
 
     def _step_action(self, action):
         if self.randomizer is not None and action is not None and not isinstance(action, dict):
@@ -227,17 +239,15 @@ class GraspDiceEnv(BaseEnv):
             action = self.keep_above_floor(torch.as_tensor(action, device=self.device, dtype=torch.float32))
         return super()._step_action(action)
 
-    @property
-    def floor_z(self) -> float:
-        """The lowest height (world z) a commanded tcp target may have."""
-        return self.table_height + self.tcp_floor
+    floor_z = contract.FLOOR_Z
+    """The lowest height (world z) a commanded tcp target may have."""
 
     def keep_above_floor(self, action: torch.Tensor) -> torch.Tensor:
-        """Raise the translation's z so that the tcp's target is not under ``floor_z``."""
-        bound = float(np.max(self.agent.controller.controllers["arm"].config.pos_upper))
-        lowest = (self.floor_z - self.agent.tcp_pose.p[:, 2]) / bound
-        out = action.clone().reshape(-1, action.shape[-1])
-        out[:, 2] = torch.maximum(out[:, 2], lowest.to(out.device).clamp(max=1.0))
+        """The workspace limits on the normalized action: the tcp's target is not under ``floor_z`` nor beyond
+        the reach (the same function ``policy.pt`` applies on the robot)."""
+        bound = float(contract.EE_BOUNDS[self.control_mode][0])
+        out = action.reshape(-1, action.shape[-1])
+        out = keep_in_workspace(out, self.agent.tcp_pose.p.to(out.device), bound, contract.FLOOR_Z, contract.REACH)
         return out.reshape(action.shape)
 
     def _before_control_step(self):

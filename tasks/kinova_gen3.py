@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from copy import deepcopy
-from pathlib import Path
+from importlib.resources import files
 
 import numpy as np
 import sapien
@@ -21,23 +21,12 @@ from mani_skill.utils import common
 from mani_skill.utils.structs.actor import Actor
 from transforms3d.quaternions import mat2quat
 
-ASSET_DIR = Path(__file__).resolve().parent / "assets"
+from s2r import contract
+from s2r.contract import HAND_CAMERA_FOVY
 
-# Kinova Gen3 vision module (Omnivision OV5640 colour, Intel RealSense D410 depth), as published:
-# colour 65 deg diagonal FOV at 16:9, depth 72 deg diagonal. The simulated camera renders the centre square of
-# the colour sensor (its vertical FOV), the view a policy sees after `s2r.deploy` crops a real frame the same way.
-COLOR_DIAG_FOV_DEG = 65.0
-DEPTH_DIAG_FOV_DEG = 72.0
-COLOR_ASPECT = 16 / 9
+# found through the package (a wheel or a zip install has no source tree around it)
+ASSET_DIR = files("s2r.tasks") / "assets"
 
-
-def vertical_fov(diag_fov_deg: float, aspect: float) -> float:
-    """Vertical field of view (rad) of a sensor given its diagonal FOV and width/height aspect."""
-    t = np.tan(np.deg2rad(diag_fov_deg) / 2)
-    return float(2 * np.arctan(t / np.hypot(aspect, 1.0)))
-
-
-HAND_CAMERA_FOVY = vertical_fov(COLOR_DIAG_FOV_DEG, COLOR_ASPECT)  # ~0.605 rad (34.7 deg)
 # ROS optical frame (z forward, x right, y down) -> SAPIEN camera frame (x forward, y left, z up).
 OPTICAL_TO_SAPIEN = sapien.Pose(q=mat2quat(np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]], dtype=float)))
 
@@ -63,10 +52,10 @@ class KinovaGen3(BaseAgent):
     )
     disable_self_collisions = True
 
-    arm_joint_names = [f"joint_{i}" for i in range(1, 8)]
-    gripper_joint_names = ["left_finger_joint", "right_finger_joint"]
+    arm_joint_names = list(contract.ARM_JOINTS)
+    gripper_joint_names = list(contract.GRIPPER_JOINTS)
     ee_link_name = "tcp"
-    gripper_stroke = 0.085
+    gripper_stroke = contract.GRIPPER.stroke
 
     # Looking straight down: tcp 0.25 m above the table at x 0.47 m, camera at x 0.526 m (planar IK; see tests).
     keyframes = dict(
@@ -84,21 +73,19 @@ class KinovaGen3(BaseAgent):
     gripper_stiffness = 1e3
     gripper_damping = 1e2
     gripper_force_limit = 60.0  # 2F-85 grip force 20-235 N; per finger drive
-    waypoint_pos_bound = 0.15
-    waypoint_rot_bound = 0.5
 
     @property
     def _sensor_configs(self):
         return [
             CameraConfig(
-                uid="hand_camera",
+                uid=contract.CAMERA,
                 pose=OPTICAL_TO_SAPIEN,
                 width=64,
                 height=64,
                 fov=HAND_CAMERA_FOVY,
                 near=0.01,
                 far=3.0,
-                mount=self.robot.links_map["camera_color_frame"],
+                mount=self.robot.links_map[contract.CAMERA_FRAME],
             )
         ]
 
@@ -117,25 +104,22 @@ class KinovaGen3(BaseAgent):
         arm_pd_joint_pos = PDJointPosControllerConfig(
             self.arm_joint_names, lower=None, upper=None, normalize_action=False, **common_arm
         )
+        pos, rot = contract.EE_BOUNDS["pd_ee_delta_pose"]
         arm_pd_ee_delta_pose = PDEEPoseControllerConfig(
-            self.arm_joint_names, pos_lower=-0.05, pos_upper=0.05, rot_lower=-0.2, rot_upper=0.2, **ee
+            self.arm_joint_names, pos_lower=-pos, pos_upper=pos, rot_lower=-rot, rot_upper=rot, **ee
         )
         arm_pd_ee_target_delta_pose = deepcopy(arm_pd_ee_delta_pose)
         arm_pd_ee_target_delta_pose.use_target = True
         # Waypoint: a large delta solved by IK once, the joint PD drives there within the (long) control period
         # (time constant damping / stiffness = 0.1 s, so a 0.5 s waypoint settles).
+        pos, rot = contract.EE_BOUNDS[contract.WAYPOINT_MODE]
         arm_pd_ee_waypoint = PDEEPoseControllerConfig(
-            self.arm_joint_names,
-            pos_lower=-self.waypoint_pos_bound,
-            pos_upper=self.waypoint_pos_bound,
-            rot_lower=-self.waypoint_rot_bound,
-            rot_upper=self.waypoint_rot_bound,
-            **ee,
+            self.arm_joint_names, pos_lower=-pos, pos_upper=pos, rot_lower=-rot, rot_upper=rot, **ee
         )
         gripper = PDJointPosMimicControllerConfig(
             self.gripper_joint_names,
-            lower=-0.01,  # commanding past closed keeps force on a thin object
-            upper=self.gripper_stroke / 2,
+            lower=contract.GRIPPER.low,  # past closed: keeps force on a thin object
+            upper=contract.GRIPPER.high,
             stiffness=self.gripper_stiffness,
             damping=self.gripper_damping,
             force_limit=self.gripper_force_limit,
@@ -155,7 +139,7 @@ class KinovaGen3(BaseAgent):
         self.finger1_link = links["left_inner_finger"]
         self.finger2_link = links["right_inner_finger"]
         self.tcp = links[self.ee_link_name]
-        self.camera_link = links["camera_color_frame"]
+        self.camera_link = links[contract.CAMERA_FRAME]
 
     def is_grasping(self, object: Actor, min_force: float = 0.5, max_angle: float = 85.0):
         """Both fingers push on ``object`` with at least ``min_force`` N, roughly along their closing axes."""

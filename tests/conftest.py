@@ -25,10 +25,11 @@ def shared_mcap() -> Path:
     return SHARED_MCAP
 
 
-def make_checkpoint(path: Path, seed: int = 0, **cfg_overrides) -> Path:
-    from s2r.train.ppo import init_checkpoint
+def make_checkpoint(path: Path, seed: int = 0, **env_overrides) -> Path:
+    from s2r.checkpoint import init_checkpoint
+    from s2r.config import EnvConfig
 
-    return init_checkpoint(path, seed, **cfg_overrides)
+    return init_checkpoint(path, seed, env=EnvConfig(**env_overrides))
 
 
 @pytest.fixture(scope="session")

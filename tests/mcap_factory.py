@@ -90,13 +90,13 @@ def encode_compressed(img: np.ndarray, fmt: str) -> bytes:
 
 def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, size=(48, 64),
                camera_info: bool = True, corrupt: set[int] = frozenset(), compression: str = "zstd",
-               extra_joint_states: bool = False, chunk_size: int = 1024 * 1024) -> Path:
+               extra_joint_states: bool = False, chunk_size: int = 1024 * 1024, enable_crcs: bool = True) -> Path:
     """topics: name -> ("raw", encoding) | ("compressed", format). Returns the path."""
     from mcap_ros2.writer import Writer
 
     h, w = size
     with open(path, "wb") as f:
-        wr = Writer(f, compression=compression, chunk_size=chunk_size)
+        wr = Writer(f, compression=compression, chunk_size=chunk_size, enable_crcs=enable_crcs)
         sch = {k: wr.register_msgdef(k, v) for k, v in SCHEMAS.items()}
         for i in range(frames):
             t = T0 + i * 100_000_000

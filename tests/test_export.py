@@ -17,7 +17,7 @@ def test_bundle_files_and_metadata(bundle):
     for f in ("policy.pt", "policy.json", "sim_reference.npz", "policy.onnx"):
         assert (bundle / f).is_file(), f
     meta = json.loads((bundle / "policy.json").read_text())
-    assert meta["schema"] == "s2r.policy/1" and meta["robot"] == "kinova_gen3" and meta["task"] == "GraspDice-v1"
+    assert meta["schema"] == "s2r.policy/2" and meta["robot"] == "kinova_gen3" and meta["task"] == "GraspDice-v1"
     im = meta["observation"]["image"]
     assert (im["height"], im["width"], im["channels"], im["color_order"]) == (64, 64, 3, "RGB")
     assert im["fov_y_rad"] == pytest.approx(0.6055, abs=2e-3)
@@ -31,16 +31,20 @@ def test_bundle_files_and_metadata(bundle):
 
 
 def test_torchscript_equals_eager_on_many_frames(bundle):
-    from s2r.export import load_agent
-    from s2r.train.common import load_checkpoint
+    from s2r.checkpoint import load_agent, load_checkpoint
 
     agent, _ = load_agent(load_checkpoint(bundle.parent / "ckpt.pt"))
     p = load_policy(bundle)
     g = torch.Generator().manual_seed(0)
     img = torch.randint(0, 256, (128, 64, 64, 3), dtype=torch.uint8, generator=g)
     state = torch.randn(128, 16, generator=g)
+    from s2r import contract
+    from s2r.models import keep_in_workspace
+
     with torch.no_grad():
-        eager = agent(img, state)
+        # the bundle also applies the workspace limits the simulator enforced (random states break them often)
+        tcp = state[:, contract.STATE.slice("tcp_pose")][:, :3]
+        eager = keep_in_workspace(agent(img, state), tcp, 0.15, contract.FLOOR_Z, contract.REACH)
         scripted = p.module.normalized(img, state)
         assert torch.allclose(eager, scripted, atol=1e-5)
         assert torch.allclose(agent.features(img), p.module.features(img), atol=1e-5)

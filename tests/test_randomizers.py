@@ -8,7 +8,7 @@ import pytest
 import sapien
 import torch
 
-import s2r  # noqa: F401
+import s2r.tasks  # noqa: F401  (registers GraspDice-v1)
 from s2r.randomizers import ADR, AXES, ProfileError, Range, load_profile
 from s2r.tasks import DiceExpert
 
@@ -61,12 +61,22 @@ def test_profile_files_are_validated(tmp_path):
         "min_max.json": (json.dumps({"camera": {"gamma": [1.5, 0.5]}}), "camera.gamma: min 1.5 > max 0.5"),
         "negative.yaml": ("camera: {noise_std: {normal: [0.01, -0.1]}}\n", "camera.noise_std: negative std"),
         "broken.yaml": ("lighting: [unclosed\n", "cannot parse"),
+        # a range for a setting, a number for a range: refused naming the key (not read as its low end)
+        "range_for_scalar.yaml": ("lighting: {shadow_prob: [0.2, 0.5]}\n", "lighting.shadow_prob: a single float"),
+        "range_for_int.yaml": ("object: {reconfigure_every: [5, 25]}\n", "object.reconfigure_every: a single int"),
+        "scalar_for_range.yaml": ("lighting: {ambient: 0.3}\n", "lighting.ambient: expected a range"),
+        "string_for_path.yaml": ("texture: {image_dir: 3}\n", "texture.image_dir: expected a string"),
     }
     for name, (text, match) in cases.items():
         p = tmp_path / name
         p.write_text(text)
         with pytest.raises(ProfileError, match=match):
             load_profile(str(p))
+    typed = tmp_path / "typed.yaml"
+    typed.write_text("lighting: {shadow_prob: 0.2, ambient: {fixed: 0.3}}\ntexture: {texture_size: 64}\n")
+    rs = load_profile(str(typed))
+    assert rs.get("lighting").settings["shadow_prob"] == 0.2 and rs.get("lighting").ranges["ambient"].dist == "fixed"
+    assert rs.get("texture").settings["texture_size"] == 64 and isinstance(rs.get("texture").settings["texture_size"], int)
     with pytest.raises(ProfileError, match="unknown axis 'weather'"):
         load_profile("full", axes="texture,weather")
     with pytest.raises(ProfileError, match="no such file"):

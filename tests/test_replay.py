@@ -114,15 +114,26 @@ def test_bad_logs_end_with_one_line(bundle, tmp_path):
     cases["foreign.mcap"] = "not an MCAP file"
     mf.write_joint_states_only(tmp_path / "noimg.mcap")
     cases["noimg.mcap"] = "no camera stream"
+    import io
+
+    from mcap.writer import Writer
+
+    buf = io.BytesIO()
+    Writer(buf).start()  # magic and the header record, nothing more: a copy cut off at its start
+    (tmp_path / "header_only.mcap").write_bytes(buf.getvalue())
+    cases["header_only.mcap"] = "truncated before its first message"
     for name, match in cases.items():
         line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap", str(tmp_path / name),
                                       "--out", str(tmp_path / ("o_" + name))))
         assert match in line and name in line
-    assert "/joint_states" in line  # the topics it did find are listed
+        assert not (tmp_path / ("o_" + name)).exists()  # a refused run leaves no half-written outputs
+        if name == "noimg.mcap":
+            assert "/joint_states" in line  # the topics it did find are listed
 
 
 def test_unsupported_encoding_is_named_with_the_supported_ones(bundle, tmp_path):
-    log = mf.write_ros2(tmp_path / "nv.mcap", {"/cam/image": ("raw", "rgb8")}, frames=2)
+    # no CRCs written (0 = "not written"): the edit below is the test's, not damage the reader must skip
+    log = mf.write_ros2(tmp_path / "nv.mcap", {"/cam/image": ("raw", "rgb8")}, frames=2, enable_crcs=False)
     data = log.read_bytes().replace(b"rgb8", b"nv21")  # same length: the messages stay well formed
     log.write_bytes(data)
     line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o")))
@@ -155,7 +166,7 @@ def test_corrupt_frames_are_counted_and_skipped(bundle, tmp_path):
 def test_sim_log_scores_a_smaller_gap_than_real_photos(bundle, tmp_path, shared_mcap):
     sim = tmp_path / "sim.mcap"
     # the policy drives the recording, as it drove the bundle's sim reference: same state distribution
-    r = run_cli("record", "--out", str(sim), "--episodes", "4", "--seed", "5", "--image-size", "64",
+    r = run_cli("record", "--out", str(sim), "--episodes", "4", "--seed", "5", "--log-size", "64",
                 "--policy", str(bundle))
     assert r.returncode == 0, r.stderr[-2000:]
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(sim), "--out", str(tmp_path / "s"))
@@ -189,3 +200,75 @@ def test_shared_real_logs_each_give_a_report_or_one_line(bundle, tmp_path, share
     line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap",
                                   str(shared_mcap / "rosbag2_no_images.mcap"), "--out", str(tmp_path / "none")))
     assert "no camera stream" in line and "/test_topic" in line and "/array_topic" in line
+
+
+def test_folder_with_unreadable_entries_reports_the_good_logs(bundle, tmp_path):
+    """A folder holding a subfolder named *.mcap, a FIFO and a dangling link beside two good logs (one of them
+    with a JSON channel and one with a ROS 2 one): the good logs in full, exit 0, the others listed with why;
+    replay.mcap keeps each copied channel with its own schema."""
+    import os
+
+    from mcap.reader import make_reader
+
+    d = tmp_path / "logs"
+    d.mkdir()
+    mf.write_ros2(d / "a_good.mcap", {"/cam/image": ("raw", "rgb8")}, frames=3)
+    mf.write_foxglove_json(d / "b_json.mcap", frames=2)
+    (d / "c_dir.mcap").mkdir()
+    os.mkfifo(d / "d_fifo.mcap")
+    (d / "e_dangling.mcap").symlink_to(tmp_path / "nowhere.mcap")
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(d), "--out", str(tmp_path / "o"), timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = json.loads((tmp_path / "o" / "report.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    frames = {f["file"].split("/")[-1]: sum(t["frames"] for t in f["topics"]) for f in rep["files"]}
+    assert frames == {"a_good.mcap": 3, "b_json.mcap": 4}  # the JSON log: two image topics
+    errors = {e["file"].split("/")[-1]: e["error"] for e in rep["errors"]}
+    assert "a folder" in errors["c_dir.mcap"] and "not a regular file" in errors["d_fifo.mcap"]
+    assert "dangling" in errors["e_dangling.mcap"]
+    with open(tmp_path / "o" / "replay.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    for ch in summary.channels.values():
+        if ch.topic.startswith("/s2r/"):
+            continue
+        sc = summary.schemas[ch.schema_id]
+        assert (ch.message_encoding, sc.encoding) in (("cdr", "ros2msg"), ("json", "jsonschema")), (ch.topic, sc)
+
+
+def _chunks(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+
+
+def _damage(path, out, offset: int, data: bytes):
+    b = bytearray(path.read_bytes())
+    b[offset:offset + len(data)] = data
+    out.write_bytes(bytes(b))
+    return out
+
+
+@pytest.mark.parametrize("damage", ["zstd", "crc", "length"])
+def test_one_damaged_chunk_loses_only_its_frames(bundle, tmp_path, damage):
+    """80 frames in ~40 chunks, one chunk in the middle damaged (its zstd data, a byte under its CRC, or its
+    record length): at least 95% of the frames are reported, the skipped range is named, the lost frames are
+    counted as failed."""
+    log = mf.write_ros2(tmp_path / "full.mcap", {"/cam/image": ("raw", "rgb8")}, frames=80, camera_info=False,
+                        compression="" if damage == "crc" else "zstd", chunk_size=12_000)
+    chunks = _chunks(log)
+    assert len(chunks) >= 30
+    c = chunks[len(chunks) // 2]
+    if damage == "length":  # the record's length field: the stream breaks, the chunk index says where to go on
+        bad = _damage(log, tmp_path / "bad.mcap", c.chunk_start_offset + 1, (2**40).to_bytes(8, "little"))
+    else:  # bytes in the middle of the chunk's data
+        bad = _damage(log, tmp_path / "bad.mcap", c.chunk_start_offset + c.chunk_length // 2, b"\x13\x37" * 8)
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(bad), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    f = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]
+    (t,) = f["topics"]
+    assert t["frames"] >= 76 and not f["truncated"], (t["frames"], f)
+    assert len(f["skipped"]) == 1 and f["skipped"][0]["start"] == c.chunk_start_offset, f["skipped"]
+    if damage != "length":
+        assert f["skipped"][0]["messages"] == 80 - t["frames"] == t["failed_frames"] > 0
+        if damage == "crc":
+            assert "CRC" in f["skipped"][0]["reason"]

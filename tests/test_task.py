@@ -6,10 +6,11 @@ import pytest
 import sapien
 import torch
 
-import s2r  # noqa: F401
+import s2r.tasks  # noqa: F401  (registers GraspDice-v1)
 from s2r.tasks import DiceExpert
 from s2r.tasks.grasp_dice import SEED_REWARDS
-from s2r.tasks.kinova_gen3 import HAND_CAMERA_FOVY, KinovaGen3
+from s2r.contract import HAND_CAMERA_FOVY
+from s2r.tasks.kinova_gen3 import KinovaGen3
 
 
 def make(**kw):

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from conftest import ROOT, run_cli
-from s2r.train.ppo import clipped_surrogate, compute_gae
+from s2r.train.losses import clipped_surrogate, compute_gae
 
 TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--bc-epochs", "1",
         "--eval-episodes", "2", "--eval-every", "2", "--checkpoint-every", "1", "--no-tensorboard"]
@@ -42,7 +42,7 @@ def test_heading_frame_turns_the_actor_output_with_the_tcp_yaw():
 
     from transforms3d.euler import euler2quat
 
-    from s2r.envs.wrappers import STATE_LAYOUT
+    from s2r.contract import STATE as STATE_LAYOUT
     from s2r.models import HeadingFrame
 
     i = STATE_LAYOUT.index("tcp_pose.qw")
@@ -74,22 +74,23 @@ def test_keypoint_pooling_finds_a_peak():
 
 
 def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
-    from s2r.envs.vector import make_vector_env
-    from s2r.train.common import image_input, to_torch
+    from s2r.config import EnvConfig
+    from s2r.envs.vector import make_vector_env, to_torch
+    from s2r.models import build_agent, image_input
     from s2r.train.config import TrainConfig
-    from s2r.train.ppo import behaviour_clone, build_agent, collect_demos, env_config
+    from s2r.train.losses import behaviour_clone
+    from s2r.train.rollout import collect_demos
 
-    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=40, bc_batch_size=8, profile="none", aux_coef=0.0)
-    envs = make_vector_env(env_config(cfg), 1, asynchronous=False)
-    demos = collect_demos(envs, 16, 6, 0, False)
-    agent = build_agent(cfg, envs.single_observation_space)
+    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=40, bc_batch_size=8, env=EnvConfig(profile="none"), aux_coef=0.0)
+    envs = make_vector_env(cfg.env, 1, asynchronous=False)
+    demos = to_torch(collect_demos(envs, 6, 0, False))
+    agent = build_agent(cfg.model, cfg.env.image_size, cfg.env.use_depth)
     envs.close()
     torch.manual_seed(0)
 
     def mse():
         with torch.no_grad():
-            o = to_torch(demos)
-            return float(((agent(image_input(o), o["state"]) - o["expert"].clamp(-1, 1)) ** 2).mean())
+            return float(((agent(image_input(demos), demos["state"]) - demos["expert"].clamp(-1, 1)) ** 2).mean())
 
     before = mse()
     behaviour_clone(agent, demos, cfg)
@@ -176,4 +177,32 @@ def test_train_refuses_bad_input_in_one_line(tmp_path):
     r = run_cli("train", "--run-dir", str(tmp_path / "r"), "--profile", "nosuch.yaml", "--total-steps", "10")
     assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
     r = run_cli("train", "--run-dir", str(tmp_path / "r2"), "--resume")
-    assert r.returncode == 2 and "does not exist" in r.stderr
+    assert r.returncode == 2 and "holds no checkpoint" in r.stderr
+
+
+def test_resume_after_kill9_between_cloning_and_the_first_ppo_checkpoint(tmp_path, tiny_runs):
+    """Killed once bc.pt exists and before latest.pt: --resume starts PPO from the cloned policy (no second
+    collection, no second cloning) and ends as the uninterrupted run did."""
+    d = tmp_path / "run"
+    args = [sys.executable, "-m", "s2r", "train", "--run-dir", str(d), "--seed", "3", *TINY]
+    p = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    bc, latest = d / "checkpoints" / "bc.pt", d / "checkpoints" / "latest.pt"
+    t0 = time.time()
+    try:
+        while time.time() - t0 < 300 and not bc.exists() and p.poll() is None:
+            time.sleep(0.02)
+        os.killpg(p.pid, signal.SIGKILL)
+    finally:
+        p.wait(timeout=60)
+    assert bc.exists() and not latest.exists(), "the kill missed the window between bc.pt and latest.pt"
+    demos_mtime = (d / "demos.npz").stat().st_mtime
+    r = run_cli("train", "--run-dir", str(d), "--seed", "3", *TINY, "--resume", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "from bc.pt at update 0" in r.stdout
+    assert (d / "demos.npz").stat().st_mtime == demos_mtime
+    ref = read_metrics(tiny_runs[0])
+    got = read_metrics(d)
+    assert [x["global_step"] for x in got] == [x["global_step"] for x in ref]
+    for a, b in zip(got[1:], ref[1:]):
+        for k in ("episode_return", "policy_loss", "value_loss", "bc_loss", "success_rate"):
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), (a["update"], k)

@@ -14,9 +14,8 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-import torch
 
-SCHEMA = "s2r.policy/1"
+SCHEMA = "s2r.policy/2"
 FILES = ("policy.pt", "policy.json")
 
 
@@ -34,7 +33,7 @@ def sha256(path: Path) -> str:
 
 @dataclass
 class Policy:
-    module: torch.jit.ScriptModule
+    module: "torch.jit.ScriptModule"  # noqa: F821
     meta: dict
     path: Path
     reference: Optional[dict] = None
@@ -46,6 +45,8 @@ class Policy:
 
     def act(self, image: np.ndarray, state: Optional[np.ndarray] = None) -> np.ndarray:
         """One frame (H, W, C uint8) or a batch -> actions in controller units."""
+        import torch
+
         img = torch.from_numpy(np.ascontiguousarray(image))
         if img.ndim == 3:
             img = img[None]
@@ -53,7 +54,9 @@ class Policy:
         with torch.no_grad():
             return self.module(img, st).numpy()
 
-    def _state(self, state, n: int) -> torch.Tensor:
+    def _state(self, state, n: int):
+        import torch
+
         dim = self.meta["observation"]["state"]["dim"]
         if state is None:
             return torch.zeros((n, dim))
@@ -61,8 +64,8 @@ class Policy:
         return st[None] if st.ndim == 1 else st
 
 
-def load_policy(bundle: str | Path, with_reference: bool = True) -> Policy:
-    """Validate a bundle folder (files, schema, checksum, TorchScript) and load it."""
+def check_bundle_files(bundle: Path) -> dict:
+    """The bundle's files and policy.json's schema, without torch; returns policy.json."""
     bundle = Path(bundle)
     if not bundle.is_dir():
         raise BundleError(f"bundle {bundle}: not a folder; pass the folder `s2r export --out` wrote")
@@ -77,6 +80,15 @@ def load_policy(bundle: str | Path, with_reference: bool = True) -> Policy:
         got = meta.get("schema") if isinstance(meta, dict) else None
         raise BundleError(f"bundle {bundle / 'policy.json'}: schema {got!r}, this s2r reads {SCHEMA!r}; "
                           "export the policy again with this version")
+    return meta
+
+
+def load_policy(bundle: str | Path, with_reference: bool = True) -> Policy:
+    """Validate a bundle folder (files, schema, checksum, TorchScript) and load it."""
+    import torch
+
+    bundle = Path(bundle)
+    meta = check_bundle_files(bundle)
     digest = sha256(bundle / "policy.pt")
     if digest != meta.get("policy_sha256"):
         raise BundleError(f"bundle {bundle / 'policy.pt'}: checksum mismatch (sha256 {digest[:12]}... vs "

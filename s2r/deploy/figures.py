@@ -1,4 +1,4 @@
-"""The replay report's pictures (matplotlib, PNG) and its markdown."""
+"""The replay report's pictures (PNG, drawn with numpy and OpenCV: see plot.py) and its markdown."""
 
 from __future__ import annotations
 
@@ -7,49 +7,66 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from s2r.io import savefig
+TILE = 160  # px per tile in the image grids
 
 
-def _plt():
-    import matplotlib
+def _tile(img: np.ndarray, size: int = TILE) -> np.ndarray:
+    """An RGB (or grey) uint8 image fitted into a size x size tile (aspect kept, letterboxed)."""
+    import cv2
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    img = np.asarray(img)
+    if img.ndim == 2 or img.shape[2] == 1:
+        img = np.repeat(img.reshape(img.shape[0], img.shape[1], 1), 3, 2)
+    img = img[..., :3].astype(np.uint8)
+    h, w = img.shape[:2]
+    k = size / max(h, w)
+    interp = cv2.INTER_NEAREST if k >= 1 else cv2.INTER_AREA
+    small = cv2.resize(img, (max(1, round(w * k)), max(1, round(h * k))), interpolation=interp)
+    out = np.full((size, size, 3), 255, np.uint8)
+    y0, x0 = (size - small.shape[0]) // 2, (size - small.shape[1]) // 2
+    out[y0:y0 + small.shape[0], x0:x0 + small.shape[1]] = small
+    return out
 
-    return plt
 
+def _grid(rows: list[list[np.ndarray]], row_labels, title: str, path: Path) -> str:
+    """Image rows as one PNG (numpy + OpenCV: a 3x6 matplotlib grid cost seconds to lay out), labelled."""
+    import cv2
 
-def _save_grid(plt, fig, axes, row_labels, title: str, path: Path) -> str:
-    """Label the rows of an image grid, drop the ticks, title it and save it."""
-    for row, label in zip(axes, row_labels):
-        row[0].set_ylabel(label, fontsize=9)
-        for ax in row:
-            ax.set_xticks([])
-            ax.set_yticks([])
-    fig.suptitle(title, fontsize=9)
-    savefig(fig, path)
-    plt.close(fig)
+    from s2r.io import write_png
+
+    n = max(len(r) for r in rows)
+    label_w, head = 150, 28
+    canvas = np.full((head + len(rows) * (TILE + 4), label_w + n * (TILE + 4), 3), 255, np.uint8)
+    cv2.putText(canvas, title[:120], (6, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    for i, (row, label) in enumerate(zip(rows, row_labels)):
+        y = head + i * (TILE + 4)
+        for k, line in enumerate(label.split(" (")):
+            text = line if k == 0 else "(" + line
+            cv2.putText(canvas, text, (6, y + TILE // 2 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1,
+                        cv2.LINE_AA)
+        for j, img in enumerate(row):
+            x = label_w + j * (TILE + 4)
+            canvas[y:y + TILE, x:x + TILE] = _tile(img)
+    write_png(path, canvas)
     return str(path)
 
 
 def frames_figure(samples, plan, sim_frames: np.ndarray, path: Path, topic: str) -> str:
     """Real frames (crop box drawn), the policy's input view of them, and simulated frames."""
-    plt = _plt()
+    import cv2
+
     n = max(1, min(6, len(samples)))
-    fig, axes = plt.subplots(3, n, figsize=(2.2 * n, 6.9), squeeze=False)
-    for j in range(n):
-        ax = axes[0][j]
-        if j < len(samples):
-            orig, view, scale = samples[j]
-            ax.imshow(orig)
-            if plan is not None:
-                x0, y0, x1, y1 = (v * scale for v in (plan.x0, plan.y0, plan.x1, plan.y1))
-                ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="yellow", lw=1.5))
-            axes[1][j].imshow(view, interpolation="nearest")
-        if j < len(sim_frames):
-            axes[2][j].imshow(sim_frames[j], interpolation="nearest")
-    return _save_grid(plt, fig, axes, ("real frame (crop)", "policy input (real)", "simulated (training DR)"),
-                      f"{topic}: real frames beside simulated ones", path)
+    real, views = [], []
+    for orig, view, scale in samples[:n]:
+        orig = np.ascontiguousarray(orig[..., :3]).copy()
+        if plan is not None:
+            x0, y0, x1, y1 = (int(round(v * scale)) for v in (plan.x0, plan.y0, plan.x1, plan.y1))
+            cv2.rectangle(orig, (x0, y0), (x1, y1), (255, 220, 0), max(1, orig.shape[1] // 160))
+        real.append(orig)
+        views.append(view)
+    return _grid([real, views, list(sim_frames[:n])],
+                 ("real frame (crop)", "policy input (real)", "simulated (training DR)"),
+                 f"{topic}: real frames beside simulated ones", path)
 
 
 def grad_cam(module, images: torch.Tensor, state: torch.Tensor, priv: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -73,58 +90,71 @@ def grad_cam(module, images: torch.Tensor, state: torch.Tensor, priv: torch.Tens
 
 
 def cam_figure(module, views: list, state: torch.Tensor, priv_mean: np.ndarray, path: Path, topic: str) -> str:
-    plt = _plt()
-    n = max(1, len(views))
+    import cv2
+
     imgs = torch.from_numpy(np.stack(views)) if views else torch.zeros((1, 64, 64, 3), dtype=torch.uint8)
     st = state.expand(len(imgs), -1)
     pr = torch.as_tensor(priv_mean, dtype=torch.float32).expand(len(imgs), -1)
     ca, cc = grad_cam(module, imgs, st, pr)
-    fig, axes = plt.subplots(3, n, figsize=(2.2 * n, 6.9), squeeze=False)
-    for j in range(n):
+
+    def overlay(img: np.ndarray, cam: np.ndarray) -> np.ndarray:
+        heat = cv2.applyColorMap((cam * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+        return (0.5 * img[..., :3] + 0.5 * heat).astype(np.uint8)
+
+    rows = [[], [], []]
+    for j in range(len(imgs)):
         img = imgs[j].numpy()
-        axes[0][j].imshow(img, interpolation="nearest")
-        axes[1][j].imshow(img, interpolation="nearest")
-        axes[1][j].imshow(ca[j], cmap="jet", alpha=0.5)
-        axes[2][j].imshow(img, interpolation="nearest")
-        axes[2][j].imshow(cc[j], cmap="jet", alpha=0.5)
-    return _save_grid(plt, fig, axes, ("policy input", "actor Grad-CAM", "critic Grad-CAM"),
-                      f"{topic}: where the networks look (critic's privileged inputs at their sim mean)", path)
+        rows[0].append(img)
+        rows[1].append(overlay(img, ca[j]))
+        rows[2].append(overlay(img, cc[j]))
+    return _grid(rows, ("policy input", "actor Grad-CAM", "critic Grad-CAM (priv. at sim mean)"),
+                 f"{topic}: where the networks look", path)
 
 
 def ood_figure(t: np.ndarray, ood: np.ndarray, path: Path, topic: str) -> str:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 2.6))
-    ax.plot(t, ood, ".-" if len(t) < 50 else "-", lw=1)
-    ax.axhline(1.0, color="red", ls="--", lw=1, label="99th percentile of sim frames")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("OOD score")
-    ax.set_title(f"{topic}: per-frame out-of-distribution score", fontsize=10)
-    ax.legend(fontsize=8)
-    savefig(fig, path)
-    plt.close(fig)
+    from s2r.io import write_png
+
+    from .plot import COLORS, Panel, canvas, legend, text
+
+    img = canvas(760, 260)
+    text(img, f"{topic}: per-frame out-of-distribution score", (10, 18), 0.45)
+    p = Panel(img, 60, 40, 680, 185, (t.min(), t.max()) if len(t) else (0, 1), (0.0, max(1.2, float(ood.max()) * 1.05)))
+    p.line([p.xlim[0], p.xlim[1]], [1.0, 1.0], (214, 39, 40), dashed=False)
+    p.line(t, ood, COLORS[0])
+    text(img, "time (s)", (380, 252), 0.38)
+    legend(img, [("OOD score", COLORS[0]), ("1 = the 99th percentile of sim frames", (214, 39, 40))], 70, 56)
+    write_png(path, img)
     return str(path)
 
 
 def actions_figure(t: np.ndarray, real: np.ndarray, sim: np.ndarray, names: list[str], path: Path, topic: str) -> str:
-    plt = _plt()
-    d = real.shape[1]
-    fig, axes = plt.subplots(2, d, figsize=(2.2 * d, 4.6), squeeze=False)
+    """Per action dimension: the normalized action over time, and its distribution on real vs simulated frames."""
+    from s2r.io import write_png
+
+    from .plot import COLORS, Panel, canvas, legend, text
+
+    d, pw, gap = real.shape[1], 150, 56
+    img = canvas(60 + d * (pw + gap), 400)
+    text(img, f"{topic}: policy actions on real frames vs on simulated frames (normalized)", (10, 18), 0.45)
+    bins = np.linspace(-1, 1, 21)
+    xlim = (t.min(), t.max()) if len(t) else (0, 1)
     for i in range(d):
-        axes[0][i].plot(t, real[:, i], ".-" if len(t) < 50 else "-", lw=1)
-        axes[0][i].set_title(names[i], fontsize=9)
-        axes[0][i].set_ylim(-1.05, 1.05)
-        bins = np.linspace(-1, 1, 21)
-        axes[1][i].hist(sim[:, i], bins=bins, alpha=0.5, density=True, label="sim")
-        axes[1][i].hist(real[:, i], bins=bins, alpha=0.5, density=True, label="real")
-        if i == 0:
-            axes[0][i].set_ylabel("action (normalized)\nover time (s)", fontsize=8)
-            axes[1][i].set_ylabel("distribution", fontsize=8)
-            axes[1][i].legend(fontsize=7)
-    fig.suptitle(f"{topic}: policy actions on real frames vs on simulated frames", fontsize=10)
-    fig.tight_layout()
-    savefig(fig, path)
-    plt.close(fig)
+        x = 50 + i * (pw + gap)
+        Panel(img, x, 45, pw, 130, xlim, (-1.0, 1.0), names[i]).line(t, np.clip(real[:, i], -1, 1), COLORS[0])
+        hs = [np.histogram(np.clip(v, -1, 1), bins=bins, density=True)[0] for v in (sim[:, i], real[:, i])]
+        hp = Panel(img, x, 215, pw, 130, (-1.0, 1.0), (0.0, max(float(np.max(hs)), 1e-6) * 1.05))
+        hp.bars(bins, hs[0], COLORS[0])
+        hp.bars(bins, hs[1], COLORS[1])
+    text(img, "over time (s)", (10, 192), 0.38)
+    text(img, "distribution", (10, 362), 0.38)
+    legend(img, [("sim", COLORS[0]), ("real", COLORS[1])], 10, 380)
+    write_png(path, img)
     return str(path)
+
+
+def _num(x, digits: int) -> str:
+    """A report number, or "n/a" where it is undefined (null in report.json, the reason beside it)."""
+    return "n/a" if x is None else f"{x:.{digits}f}"
 
 
 def markdown_report(report: dict) -> str:
@@ -148,7 +178,7 @@ def markdown_report(report: dict) -> str:
             g = t.get("gap")
             if g:
                 lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | "
-                             f"{g['frechet']:.2f} ({g['frechet_sim_baseline']:.2f}) | {g['kid']:.4f} | "
+                             f"{_num(g['frechet'], 2)} ({_num(g['frechet_sim_baseline'], 2)}) | {_num(g['kid'], 4)} | "
                              f"{g['ood']['mean']:.2f} / {g['ood']['fraction_over_1']:.0%} | "
                              f"{g['actions']['mean_w1_over_sim_std']:.2f} |")
             else:

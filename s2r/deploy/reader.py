@@ -2,7 +2,10 @@
 
 The reader goes through the file once, chunk by chunk (zstd / lz4 as the file says), decoding messages with the
 schema stored in the file (ROS 2 ``ros2msg`` via mcap-ros2-support, protobuf via the file's FileDescriptorSet,
-JSON). A file cut short is read up to the cut and flagged ``truncated``.
+JSON). Damage loses only what is damaged: a chunk that fails to decompress or its CRC is skipped (its messages,
+counted from the message index that follows it, are reported); a record whose length field is corrupt throws
+the stream off, and reading resumes at the next chunk the file's chunk index (summary) knows of. Every skipped
+byte range is reported in ``LogScan.skipped``. A file cut short is read up to the cut and flagged ``truncated``.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import make_reader
 
 from .decode import CAMERA_INFO_SCHEMAS, IMAGE_SCHEMAS, field as msg_field, stamp_ns
 
@@ -33,6 +36,10 @@ class Message:
     msg: object
     raw: bytes
     channel_id: int
+    channel: object = None
+    """the mcap Channel record (topic, message_encoding, schema_id, metadata) the message came on"""
+    schema_record: object = None
+    """the mcap Schema record (name, encoding, data) of that channel, or None for schemaless channels"""
 
 
 @dataclass
@@ -42,6 +49,12 @@ class LogScan:
     counts: dict[str, int] = field(default_factory=dict)
     truncated: bool = False
     error: Optional[str] = None
+    skipped: list = field(default_factory=list)
+    """damaged ranges read past: {start, end, what, reason, messages (None when unknown)}"""
+    channel_topics: dict = field(default_factory=dict)
+    """channel id -> topic (from the summary, or as channels are read)"""
+    chunk_starts: list = field(default_factory=list)
+    """where each chunk starts (from the summary's chunk index), to resume after a record that breaks the stream"""
 
 
 def _json_decoder_factory():
@@ -76,12 +89,20 @@ def classify(schema: str) -> str:
 
 
 def check_file(path: Path) -> None:
+    """A readable, non-empty regular file that starts with MCAP's magic, or a LogError saying what it is."""
     if not path.exists():
-        raise LogError(f"{path}: no such file")
+        raise LogError(f"{path}: no such file" + (" (a dangling link)" if path.is_symlink() else ""))
+    if path.is_dir():
+        raise LogError(f"{path}: a folder, not an MCAP file")
+    if not path.is_file():  # a FIFO or a device: reading it could block forever
+        raise LogError(f"{path}: not a regular file")
     if path.stat().st_size == 0:
         raise LogError(f"{path}: empty file; pass an MCAP log")
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MAGIC))
+    except OSError as e:
+        raise LogError(f"{path}: cannot be read ({e.strerror or type(e).__name__})") from None
     if head != MAGIC:
         raise LogError(f"{path}: not an MCAP file (bad magic); convert ROS 1 bags or db3 files to MCAP first "
                        "(e.g. `ros2 bag convert` or the mcap CLI)")
@@ -94,9 +115,12 @@ def scan(path: Path) -> LogScan:
     try:
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
+        if summary is not None:
+            out.chunk_starts = sorted(ci.chunk_start_offset for ci in summary.chunk_indexes)
         if summary is not None and summary.channels:
             counts = summary.statistics.channel_message_counts if summary.statistics else {}
             for cid, ch in summary.channels.items():
+                out.channel_topics[cid] = ch.topic
                 sc = summary.schemas.get(ch.schema_id)
                 out.topics[ch.topic] = sc.name if sc else ""
                 out.counts[ch.topic] = int(counts.get(cid, 0))
@@ -110,38 +134,78 @@ def scan(path: Path) -> LogScan:
 
 def iter_messages(path: Path, topics: Optional[set[str]] = None, decode: bool = True,
                   scan_result: Optional[LogScan] = None) -> Iterator[Message]:
-    """Every message in log order; decoded when its topic is wanted. Stops cleanly at a truncation."""
+    """Every message in file order; decoded when its topic is wanted. Damage is skipped and reported (above)."""
     factories = _factories() if decode else []
     decoders: dict[int, object] = {}
-    with open(path, "rb") as f:
-        reader = NonSeekingReader(f, decoder_factories=factories) if decode else NonSeekingReader(f)
-        # file order, streaming: log_time_order=True would sort, i.e. load the whole log into memory
-        it = reader.iter_messages(log_time_order=False)
-        while True:
+    sr = scan_result if scan_result is not None else LogScan(path)
+    for schema, channel, message in _messages(path, sr):
+        name = schema.name if schema is not None else ""
+        if channel.topic not in sr.topics:
+            sr.topics[channel.topic] = name
+        kind = classify(name)
+        msg = None
+        if decode and (topics is None or channel.topic in topics) and kind != "other":
             try:
-                schema, channel, message = next(it)
-            except StopIteration:
+                dec = decoders.get(channel.id)
+                if dec is None:
+                    dec = _decoder(factories, channel.message_encoding, schema)
+                    decoders[channel.id] = dec
+                msg = dec(message.data) if dec is not None else None
+            except Exception as e:  # noqa: BLE001  (a corrupt message: the caller counts it)
+                msg = e
+        yield Message(channel.topic, name, kind, message.log_time, msg, message.data, channel.id, channel, schema)
+
+
+def _messages(path: Path, sr: LogScan) -> Iterator[tuple]:
+    """(schema, channel, message) in file order, reading past damaged chunks and broken records."""
+    from mcap.records import Channel, Chunk, Footer, Message as McapMessage, MessageIndex, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    schemas, channels = {}, {}
+    pos, bad_chunk = len(MAGIC), None
+    with open(path, "rb") as f:
+        while True:
+            f.seek(pos)
+            reader = StreamReader(f, skip_magic=True, emit_chunks=True)
+            end = pos
+            try:
+                for rec in reader.records:
+                    start, end = end, pos + reader._stream.count
+                    if isinstance(rec, Chunk):
+                        try:
+                            inner, bad_chunk = breakup_chunk(rec, validate_crc=True), None
+                        except Exception as e:  # noqa: BLE001  (bad compression or CRC: skip this chunk only)
+                            bad_chunk = dict(start=start, end=end, what="chunk", reason=f"{type(e).__name__}: {e}",
+                                             messages=0, by_channel={})
+                            sr.skipped.append(bad_chunk)
+                            continue
+                    elif isinstance(rec, MessageIndex):
+                        if bad_chunk is not None:  # the index after a skipped chunk: how many messages it held
+                            bad_chunk["messages"] += len(rec.records)
+                            bad_chunk["by_channel"][rec.channel_id] = len(rec.records)
+                        continue
+                    else:
+                        inner = [rec]
+                    for r in inner:
+                        if isinstance(r, Schema):
+                            schemas[r.id] = r
+                        elif isinstance(r, Channel):
+                            channels[r.id] = r
+                            sr.channel_topics.setdefault(r.id, r.topic)
+                        elif isinstance(r, McapMessage) and r.channel_id in channels:
+                            ch = channels[r.channel_id]
+                            yield schemas.get(ch.schema_id), ch, r
+                    if isinstance(rec, Footer):
+                        return
                 return
-            except Exception as e:  # noqa: BLE001  (the file ends mid-record: read up to the cut)
-                if scan_result is not None:
-                    scan_result.truncated = True
-                    scan_result.error = f"{type(e).__name__}: {e}"
-                return
-            name = schema.name if schema is not None else ""
-            if scan_result is not None and channel.topic not in scan_result.topics:
-                scan_result.topics[channel.topic] = name
-            kind = classify(name)
-            msg = None
-            if decode and (topics is None or channel.topic in topics) and kind != "other":
-                try:
-                    dec = decoders.get(channel.id)
-                    if dec is None:
-                        dec = _decoder(factories, channel.message_encoding, schema)
-                        decoders[channel.id] = dec
-                    msg = dec(message.data) if dec is not None else None
-                except Exception as e:  # noqa: BLE001  (a corrupt message: the caller counts it)
-                    msg = e
-            yield Message(channel.topic, name, kind, message.log_time, msg, message.data, channel.id)
+            except Exception as e:  # noqa: BLE001  (the stream broke: a corrupt length, or the file ends here)
+                nxt = next((c for c in sr.chunk_starts if c > end), None)
+                reason = f"{type(e).__name__}: {e}"
+                if nxt is None:
+                    sr.truncated, sr.error = True, reason
+                    return
+                sr.skipped.append(dict(start=end, end=nxt, what="records", reason=reason, messages=None))
+                pos, bad_chunk = nxt, None
 
 
 def _decoder(factories, encoding: str, schema):

@@ -1,37 +1,13 @@
-"""Environment factory: one typed config -> a GraspDice-v1 env (with its randomizer), or a vector of them."""
+"""Environment factory: one typed config (``s2r.config.EnvConfig``) -> a GraspDice-v1 env with its randomizer."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-from typing import Literal, Optional
+from typing import Optional
 
 import gymnasium as gym
 
-import s2r  # noqa: F401  (registers GraspDice-v1)
-
-
-@dataclass
-class EnvConfig:
-    """What a training run, an evaluation or a demo collection runs in."""
-
-    env_id: str = "GraspDice-v1"
-    obs_mode: str = "rgb"
-    """state | rgb | rgbd | rgb+segmentation ..."""
-    control_mode: str = "pd_ee_waypoint"
-    """pd_ee_waypoint (one action = an end-effector target held for waypoint_time) | pd_ee_delta_pose | ..."""
-    reward_mode: str = "normalized_dense"
-    """normalized_dense | dense | sparse | seed"""
-    max_episode_steps: int = 12
-    """decisions per episode (5-16 in waypoint mode, as the real robot's episodes had)"""
-    waypoint_time: float = 0.5
-    image_size: int = 64
-    profile: str = "full"
-    """randomization profile: none | light | full | a YAML/JSON file"""
-    axes: Optional[str] = None
-    """comma-separated randomization axes to keep on (texture,lighting,camera,object,dynamics); default all"""
-    sim_backend: Literal["cpu", "gpu"] = "cpu"
-    num_envs_per_process: int = 1
-    """>1 only with sim_backend=gpu (ManiSkill's CPU backend holds one env per process)"""
+import s2r.tasks  # noqa: F401  (registers GraspDice-v1 and kinova_gen3)
+from s2r.config import EnvConfig
 
 
 def make_env(cfg: EnvConfig, render_mode: Optional[str] = None, **overrides) -> gym.Env:
@@ -60,8 +36,4 @@ def make_env(cfg: EnvConfig, render_mode: Optional[str] = None, **overrides) -> 
     return gym.make(cfg.env_id, **kwargs)
 
 
-def config_dict(cfg) -> dict:
-    return asdict(cfg)
-
-
-__all__ = ["EnvConfig", "make_env", "config_dict", "field"]
+__all__ = ["EnvConfig", "make_env"]

@@ -11,6 +11,7 @@ import os
 from functools import partial
 
 import gymnasium as gym
+import numpy as np
 
 from . import EnvConfig
 
@@ -38,3 +39,23 @@ def make_vector_env(cfg: EnvConfig, num_envs: int, asynchronous: bool = True) ->
     if asynchronous:
         return gym.vector.AsyncVectorEnv(fns, shared_memory=True, context="spawn", autoreset_mode=mode)
     return gym.vector.SyncVectorEnv(fns, autoreset_mode=mode)
+
+
+def to_torch(obs: dict, keys=("rgb", "state", "priv", "expert", "depth")) -> dict:
+    """Numpy observation batch -> tensors, sharing memory (no copy) where the dtype allows."""
+    import torch
+
+    out = {}
+    for k in keys:
+        if k in obs:
+            v = obs[k]
+            if v.dtype == np.uint16:
+                v = v.astype(np.int32)
+            out[k] = torch.from_numpy(np.ascontiguousarray(v))
+    return out
+
+
+def final_infos(info: dict, done: np.ndarray) -> list[dict]:
+    """Per finished env, its last step's info (SAME_STEP autoreset puts it under final_info)."""
+    fi = info.get("final_info", {})
+    return [{k: v[i] for k, v in fi.items() if not k.startswith("_")} for i in np.flatnonzero(done)]

@@ -2,22 +2,18 @@
 
     rgb     uint8 [H, W, 3]      the wrist camera (what a robot logs)
     depth   uint16 [H, W, 1]     depth in mm (only with rgbd)
-    state   float32 [16]         proprioception a real Gen3 reports (STATE_LAYOUT)
-    priv    float32 [13]         privileged state for the asymmetric critic (never the actor's input)
-    expert  float32 [7]          the scripted expert's action here (BC labels, teacher interventions)
+    state   float32 [16]         proprioception a real Gen3 reports (contract.STATE)
+    priv    float32 [13]         privileged state for the asymmetric critic, never the actor's input (contract.PRIV)
+    expert  float32 [7]          the scripted expert's action here (BC labels, teacher interventions; contract.ACTION)
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-import torch
 
-JOINTS = [f"joint_{i}" for i in range(1, 8)] + ["left_finger_joint", "right_finger_joint"]
-STATE_LAYOUT = [f"qpos.{j}" for j in JOINTS] + [f"tcp_pose.{k}" for k in ("x", "y", "z", "qw", "qx", "qy", "qz")]
-PRIV_LAYOUT = [f"dice_pose.{k}" for k in ("x", "y", "z", "qw", "qx", "qy", "qz")] + [
-    "tcp_to_dice.x", "tcp_to_dice.y", "tcp_to_dice.z", "dice_size", "is_grasped", "gripper_opening"]
-ACTION_LAYOUT = ["ee.dx", "ee.dy", "ee.dz", "ee.drx", "ee.dry", "ee.drz", "gripper"]
+from s2r import contract
+
 INFO_KEYS = ("success", "is_grasped", "dice_visible", "grasp_air")
 
 
@@ -34,21 +30,21 @@ class TrainObs(gym.Wrapper):
         self.use_depth = "depth" in u.obs_mode
         spaces = dict(
             rgb=gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
-            state=gym.spaces.Box(-np.inf, np.inf, (len(STATE_LAYOUT),), np.float32),
-            priv=gym.spaces.Box(-np.inf, np.inf, (len(PRIV_LAYOUT),), np.float32),
-            expert=gym.spaces.Box(-1, 1, (len(ACTION_LAYOUT),), np.float32),
+            state=gym.spaces.Box(-np.inf, np.inf, (len(contract.STATE),), np.float32),
+            priv=gym.spaces.Box(-np.inf, np.inf, (len(contract.PRIV),), np.float32),
+            expert=gym.spaces.Box(-1, 1, (len(contract.ACTION),), np.float32),
         )
         if self.use_depth:
             spaces["depth"] = gym.spaces.Box(0, 65535, (cam.height, cam.width, 1), np.uint16)
         self.observation_space = gym.spaces.Dict(spaces)
-        a = env.action_space
-        self.action_space = gym.spaces.Box(a.low.reshape(-1)[-7:], a.high.reshape(-1)[-7:], dtype=np.float32)
+        a, n = env.action_space, len(contract.ACTION)
+        self.action_space = gym.spaces.Box(a.low.reshape(-1)[-n:], a.high.reshape(-1)[-n:], dtype=np.float32)
 
     def _obs(self, obs: dict, info: dict) -> dict:
         cam = obs["sensor_data"]["hand_camera"]
         out = dict(
             rgb=cam["rgb"][0].cpu().numpy(),
-            state=torch.cat([obs["agent"]["qpos"][0], obs["extra"]["tcp_pose"][0]]).cpu().numpy().astype(np.float32),
+            state=contract.state_vector(obs["agent"]["qpos"][0].cpu().numpy(), obs["extra"]["tcp_pose"][0].cpu().numpy()),
             priv=info["privileged_state"][0].cpu().numpy().astype(np.float32),
             expert=self.expert.act()[0].cpu().numpy().astype(np.float32),
         )
@@ -74,12 +70,10 @@ class TrainObs(gym.Wrapper):
 
     # called by the learner through AsyncVectorEnv.call()
     def env_info(self) -> dict:
-        """What an exported policy's metadata needs from the simulator."""
+        """What an exported policy's metadata needs from the simulator (the nominal FOV: the camera axis
+        randomizes the rendered one around it)."""
         u = self.env.unwrapped
-        arm = u.agent.controller.controllers["arm"].config
-        # the nominal FOV (the camera axis randomizes the rendered one around it)
         return dict(control_freq=float(u.control_freq), sim_freq=float(u.sim_freq), fovy=float(u.hand_camera.config.fov),
-                    pos_bound=float(np.max(arm.pos_upper)), rot_bound=float(np.max(np.abs(arm.rot_lower))),
                     control_mode=u.agent.control_mode)
 
     def set_adr_state(self, state: dict) -> bool:

@@ -102,6 +102,44 @@ def feature_gap(real: np.ndarray, ref: dict) -> dict:
     half = len(sample) // 2
     base = frechet(sample[:half].mean(0), np.cov(sample[:half], rowvar=False), sample[half:].mean(0),
                    np.cov(sample[half:], rowvar=False)) if half > 2 else float("nan")
-    return dict(frechet=frechet(mu_r, cov_r, mu_s, cov_s), kid=k, kid_std=k_std, frechet_sim_baseline=base,
-                frames_used=int(len(real)), note=None if len(real) > 1 else
-                "one frame: Fréchet uses a zero covariance for it, KID needs two or more")
+    undefined = {}
+    if not np.isfinite(k):
+        undefined["kid"] = "KID needs two or more frames"
+    if not np.isfinite(base):
+        undefined["frechet_sim_baseline"] = "the sim reference holds too few frames for a baseline"
+    fin = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731  (strict JSON: null, with the reason below)
+    return dict(frechet=fin(frechet(mu_r, cov_r, mu_s, cov_s)), kid=fin(k), kid_std=fin(k_std),
+                frechet_sim_baseline=fin(base), frames_used=int(len(real)), undefined=undefined or None,
+                note=None if len(real) > 1 else "one frame: Fréchet uses a zero covariance for it, KID needs two or more")
+
+
+class ColorStats:
+    """Per-channel colour statistics of uint8 RGB frames, accumulated batch by batch: a 32-bin histogram, the
+    mean and the std (0-1). One definition for the simulated reference (export) and the logs (replay)."""
+
+    BINS = 32
+
+    def __init__(self):
+        self.hist = np.zeros((3, self.BINS), np.int64)
+        self.sum, self.sq, self.n = np.zeros(3), np.zeros(3), 0
+
+    def update(self, rgb: np.ndarray) -> None:
+        """rgb uint8 [..., 3]."""
+        for c in range(3):
+            ch = rgb[..., c]
+            self.hist[c] += np.bincount((ch.reshape(-1) // (256 // self.BINS)).astype(np.int64), minlength=self.BINS)
+            x = ch.astype(np.float64) / 255.0
+            self.sum[c] += x.sum()
+            self.sq[c] += (x * x).sum()
+        self.n += int(np.prod(rgb.shape[:-1]))
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.sum / max(self.n, 1)
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(np.maximum(self.sq / max(self.n, 1) - self.mean ** 2, 0))
+
+    def gap_to(self, ref: dict) -> dict:
+        return color_gap(self.hist, ref["color_hist"], self.mean, self.std, ref["color_mean"], ref["color_std"])

@@ -1,10 +1,16 @@
-"""Every hyper-parameter of ``s2r train`` and ``s2r eval`` in one typed config (parsed by tyro)."""
+"""Every hyper-parameter of ``s2r train`` in one typed config (parsed by tyro). The env's settings and the
+network's are nested configs (``s2r.config.EnvConfig``, ``s2r.models.ModelConfig``), read as top-level flags."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
+
+from s2r.config import EnvConfig, EnvFlags, Flat, from_dict, to_dict
+from s2r.models import ModelConfig
+
+ModelFlags = Annotated[ModelConfig, Flat] if Flat is not None else ModelConfig
 
 
 @dataclass
@@ -28,18 +34,9 @@ class TrainConfig:
     time_limit_min: float = 55.0
     """stop PPO after this many wall-clock minutes since the start, demos and BC included (0: no limit)"""
 
-    # environment
-    profile: str = "full"
-    """randomization profile during demos, training and evaluation"""
-    reward_mode: Literal["normalized_dense", "dense", "sparse", "seed"] = "normalized_dense"
-    control_mode: str = "pd_ee_waypoint"
-    max_episode_steps: int = 12
-    """decisions per episode (the real robot had 5-16; the expert needs 5-7). 12 leaves a cloned policy time for
-    the recovery the expert teaches (a missed close: open, rise, look, slide again takes 3-4 decisions); at 10
-    recipe8's final policy succeeded 77% on 300 seeds, the same weights at 12: 84%"""
-    waypoint_time: float = 0.5
-    image_size: int = 64
-    use_depth: bool = False
+    env: EnvFlags = field(default_factory=EnvConfig)
+    """the env of demos, training and evaluation (its defaults are the recipe's)"""
+    model: ModelFlags = field(default_factory=ModelConfig)
 
     # demonstrations and behaviour cloning
     demo_episodes: int = 2500
@@ -80,8 +77,8 @@ class TrainConfig:
     norm_adv: bool = True
     pg_coef: float = 0.1
     """weight of PPO's clipped surrogate beside the BC term (bc_coef). With the small exploration noise a precise
-    grasp needs (std 0.1), the surrogate's gradient is ~1/std times the BC term's: at weight 1 its noise wiped
-    the cloned policy out within a few updates"""
+    grasp needs (std 0.1), the surrogate's gradient is ~1/std times the BC term's, so at weight 1 its noise
+    drowns the cloned policy (docs/decisions.md)"""
     pg_gate: float = 0.5
     """the surrogate counts (weight pg_coef) only while the critic's explained variance, smoothed over updates
     (EMA 0.9), is at least this: a critic that cannot fit values gives noise for advantages (the seed's failure);
@@ -97,19 +94,8 @@ class TrainConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     target_kl: Optional[float] = 0.05
-    log_std_init: float = -2.3
-    """exploration noise (std 0.1 of the normalized action, 1.5 cm per waypoint): precise grasps need little"""
-    asymmetric_critic: bool = True
-    """the critic also sees privileged state (dice pose, grasp); the actor never does"""
-    context_head: bool = False
-    """predict objectness and grippability from the image (loss weight context_coef)"""
     context_coef: float = 0.1
-    encoder_pool: Literal["keypoints", "moments", "avg"] = "keypoints"
-    """the encoder's pooling: global average of its last maps plus per-map soft-argmax keypoints (or first
-    moments, or the average alone)"""
-    heading_frame: bool = True
-    """the actor's position action (and the auxiliary target) in the tcp's heading frame, turned into the root
-    frame from the proprioception's tcp quaternion (the camera turns with the gripper's yaw)"""
+    """weight of the context head's loss (with --context-head)"""
     aux_coef: float = 1.0
     """auxiliary loss: regress the dice's position relative to the tcp from the image (privileged label)"""
 
@@ -130,28 +116,4 @@ class TrainConfig:
     tensorboard: bool = True
 
 
-@dataclass
-class EvalConfig:
-    """Evaluate a checkpoint, or an exported bundle through the path a robot would use."""
-
-    out: Path
-    """report JSON: success_rate, per-episode returns and lengths"""
-    checkpoint: Optional[Path] = None
-    policy: Optional[Path] = None
-    """an exported bundle folder (policy.pt + policy.json)"""
-    episodes: int = 100
-    seed: int = 1_000_000
-    profile: Optional[str] = None
-    """default: the profile the policy was trained with"""
-    num_envs: int = 2
-    reward_mode: Optional[str] = None
-
-
-def to_dict(cfg) -> dict:
-    from dataclasses import asdict
-
-    d = asdict(cfg)
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in d.items()}
-
-
-__all__ = ["TrainConfig", "EvalConfig", "to_dict", "field"]
+__all__ = ["TrainConfig", "from_dict", "to_dict", "field"]

@@ -1,0 +1,87 @@
+"""Checkpoints: written atomically by the trainer, read by eval and export (neither imports the trainer)."""
+
+from __future__ import annotations
+
+import io
+import random
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from s2r.config import EnvConfig, _flat_env, from_dict
+from s2r.io import write_bytes
+from s2r.models import ActorCritic, ModelConfig, build_agent
+
+CKPT_SCHEMA = 1
+
+
+def rng_state() -> dict:
+    return dict(torch=torch.get_rng_state(), numpy=np.random.get_state(), python=random.getstate())
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def save_checkpoint(path: Path, payload: dict) -> Path:
+    """torch.save to memory, then an atomic rename: a kill never leaves half a checkpoint."""
+    buf = io.BytesIO()
+    torch.save({"schema": CKPT_SCHEMA, **payload}, buf)
+    return write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: Path) -> dict:
+    from s2r.errors import UserError
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"checkpoint {path}: no such file; pass a .pt from a run's checkpoints/ folder")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # noqa: BLE001 (a truncated or foreign file)
+        raise UserError(f"checkpoint {path}: not a readable s2r checkpoint ({type(e).__name__}); "
+                        "use one written by s2r train") from None
+    if not isinstance(ckpt, dict) or ckpt.get("schema") != CKPT_SCHEMA or "model" not in ckpt:
+        raise UserError(f"checkpoint {path}: not an s2r checkpoint of schema {CKPT_SCHEMA}")
+    return ckpt
+
+
+def configs_of(ckpt: dict) -> tuple[EnvConfig, ModelConfig]:
+    """The env and network a checkpoint was trained with (nested configs, or the flat ones of older runs)."""
+    c = ckpt["config"]
+    env = from_dict(EnvConfig, c["env"] if isinstance(c.get("env"), dict) else _flat_env(c))
+    model = from_dict(ModelConfig, c["model"] if isinstance(c.get("model"), dict) else c)
+    return env, model
+
+
+def load_agent(ckpt: dict) -> tuple[ActorCritic, EnvConfig]:
+    """The checkpoint's policy (eval mode) and the env it was trained in."""
+    env, model = configs_of(ckpt)
+    agent = build_agent(model, env.image_size, env.use_depth)
+    agent.load_state_dict(ckpt["model"])
+    agent.eval()
+    return agent, env
+
+
+def init_checkpoint(path: Path, seed: int = 0, env: EnvConfig | None = None, model: ModelConfig | None = None) -> Path:
+    """A checkpoint holding a freshly initialized policy (smoke tests, benchmarks)."""
+    from s2r.config import to_dict
+
+    env, model = env or EnvConfig(), model or ModelConfig()
+    torch.manual_seed(seed)
+    agent = build_agent(model, env.image_size, env.use_depth)
+    return save_checkpoint(Path(path), dict(
+        model=agent.state_dict(), optimizer={}, update=0, global_step=0, rng=rng_state(), adr=None, best=-1.0,
+        config=dict(env=to_dict(env), model=to_dict(model), seed=seed), wall_time=0.0, eval_success_rate=None))
+
+
+__all__ = ["configs_of", "init_checkpoint", "load_agent", "load_checkpoint", "save_checkpoint"]

@@ -1,0 +1,88 @@
+"""The environment's settings, once: ``s2r train``, ``eval``, ``demos``, ``record`` and ``preview`` nest this config,
+and GraspDice-v1's registration reads its episode length from it. Plain dataclasses, no simulator import: the CLI
+parses them before anything heavy loads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, is_dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal, Optional
+
+try:  # tyro reads the nested configs' fields as top-level flags (--profile, not --env.profile)
+    import tyro
+
+    Flat = tyro.conf.arg(name="")
+except ImportError:  # a robot's install without the CLI
+    Flat = None
+
+
+@dataclass
+class EnvConfig:
+    """What a training run, an evaluation, a demo collection or a recording runs in."""
+
+    env_id: str = "GraspDice-v1"
+    obs_mode: str = "rgb"
+    """rgb | rgbd (depth in mm as the image's 4th channel) | state | ..."""
+    control_mode: str = "pd_ee_waypoint"
+    """pd_ee_waypoint (one action = an end-effector target held for waypoint_time) | pd_ee_delta_pose | ..."""
+    reward_mode: Literal["normalized_dense", "dense", "sparse", "seed"] = "normalized_dense"
+    max_episode_steps: int = 12
+    """decisions per episode (the real robot's episodes had 5-16; the expert needs 5-7, and 12 leaves a cloned
+    policy time for the recovery the expert teaches: open, rise, look, slide again)"""
+    waypoint_time: float = 0.5
+    """seconds one waypoint is tracked (the decision period in waypoint mode)"""
+    image_size: int = 64
+    """the wrist camera's rendered size (the policy's input)"""
+    profile: str = "full"
+    """randomization profile: none | light | full | a YAML/JSON file"""
+    axes: Optional[str] = None
+    """comma-separated randomization axes to keep on (texture,lighting,camera,object,dynamics); default all"""
+    sim_backend: Literal["cpu", "gpu"] = "cpu"
+    num_envs_per_process: int = 1
+    """>1 only with sim_backend=gpu (ManiSkill's CPU backend holds one env per process)"""
+
+    @property
+    def use_depth(self) -> bool:
+        return "depth" in self.obs_mode
+
+
+EnvFlags = Annotated[EnvConfig, Flat] if Flat is not None else EnvConfig
+
+
+def to_dict(cfg) -> dict:
+    """A config as plain JSON types (paths as strings), nested configs as dicts."""
+    d = asdict(cfg)
+
+    def plain(v):
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return str(v) if isinstance(v, Path) else v
+
+    return plain(d)
+
+
+def from_dict(cls, d: dict[str, Any]):
+    """The config ``cls`` from ``to_dict``'s output, ignoring unknown keys. Checkpoints written before the env's
+    settings were nested (flat ``profile``, ``use_depth`` ...) read into the nested ``env`` config."""
+    d = dict(d)
+    kw = {}
+    for f in fields(cls):
+        t = f.type if not isinstance(f.type, str) else None
+        nested = f.name == "env" or (t is not None and is_dataclass(t))
+        if nested:
+            sub = d.get(f.name) if isinstance(d.get(f.name), dict) else _flat_env(d)
+            kw[f.name] = from_dict(EnvConfig, sub)
+        elif f.name in d:
+            kw[f.name] = d[f.name]
+    return cls(**kw)
+
+
+def _flat_env(d: dict) -> dict:
+    env = {k: d[k] for k in (f.name for f in fields(EnvConfig)) if k in d}
+    if d.get("use_depth"):
+        env["obs_mode"] = "rgbd"
+    return env
+
+
+__all__ = ["EnvConfig", "EnvFlags", "from_dict", "to_dict"]

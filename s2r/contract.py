@@ -1,0 +1,203 @@
+"""The contract between the simulator and the robot: what the policy sees, what it commands, and what that means.
+
+numpy only, so it imports on a robot's computer. The Gen3 agent builds its controllers from these constants, the
+task enforces the workspace limits, the expert, wrappers, trainer, export, record and replay read the layouts by
+field name, and ``policy.json`` is generated from here (``policy_contract``). A test compares them with the live
+controller.
+
+Frames: positions in the robot's base frame (the base sits on the table, z up), metres; quaternions wxyz.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    unit: str
+    doc: str = ""
+
+
+class Layout:
+    """An ordered vector of named fields; groups (``qpos``, ``tcp_pose``...) are the prefixes before the dot."""
+
+    def __init__(self, name: str, fields: list[Field]):
+        self.name, self.fields = name, tuple(fields)
+        self.names = [f.name for f in self.fields]
+
+    def __len__(self) -> int:
+        return len(self.fields)
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def slice(self, group: str) -> slice:
+        """The contiguous fields of a group, e.g. ``PRIV.slice("tcp_to_dice")`` -> slice(7, 10)."""
+        idx = [i for i, n in enumerate(self.names) if n == group or n.startswith(group + ".")]
+        if not idx or idx != list(range(idx[0], idx[-1] + 1)):
+            raise KeyError(f"{self.name}: no contiguous group {group!r}")
+        return slice(idx[0], idx[-1] + 1)
+
+    def units(self) -> list[str]:
+        return [f.unit for f in self.fields]
+
+    def as_json(self) -> dict:
+        return {"dim": len(self), "layout": self.names, "units": self.units()}
+
+
+# ---------------------------------------------------------------------------------------------- the robot
+ARM_JOINTS = [f"joint_{i}" for i in range(1, 8)]
+GRIPPER_JOINTS = ["left_finger_joint", "right_finger_joint"]
+JOINTS = ARM_JOINTS + GRIPPER_JOINTS
+# Names real Gen3 drivers publish for the same joints (ros2_kortex; Kinova's Kortex API's actuator ids)
+JOINT_ALIASES = {
+    **{f"joint_{i}": [f"gen3_joint_{i}", f"Actuator{i}", f"actuator_{i}"] for i in range(1, 8)},
+    "left_finger_joint": ["robotiq_85_left_knuckle_joint", "finger_joint", "gen3_robotiq_85_left_knuckle_joint"],
+    "right_finger_joint": ["robotiq_85_right_knuckle_joint", "gen3_robotiq_85_right_knuckle_joint"],
+}
+
+_POSE = ("x", "y", "z", "qw", "qx", "qy", "qz")
+
+
+def _pose(group: str, doc: str) -> list[Field]:
+    return [Field(f"{group}.{k}", "m" if k in "xyz" else "quaternion", doc) for k in _POSE]
+
+
+STATE = Layout("state", [Field(f"qpos.{j}", "rad", "arm joint angle") for j in ARM_JOINTS]
+               + [Field(f"qpos.{j}", "m", "finger joint (0 closed, 0.0425 open)") for j in GRIPPER_JOINTS]
+               + _pose("tcp_pose", "tool centre point (between the finger pads) in the base frame"))
+PRIV = Layout("privileged", _pose("dice_pose", "the dice in the base frame")
+              + [Field(f"tcp_to_dice.{k}", "m", "dice centre minus tcp, base frame") for k in "xyz"]
+              + [Field("dice_size", "m", "edge length"), Field("is_grasped", "bool", "both fingers push on it"),
+                 Field("gripper_opening", "m", "distance between the finger pads")])
+ACTION = Layout("action", [Field(f"ee.d{k}", "m", "tcp translation, base frame") for k in "xyz"]
+                + [Field(f"ee.dr{k}", "rad", "tcp rotation, XYZ Euler, root-aligned body frame") for k in "xyz"]
+                + [Field("gripper", "command", "-1 closed .. +1 open; see GRIPPER")])
+
+# ---------------------------------------------------------------------------------------------- actions
+# Per end-effector control mode: the largest translation (m) and rotation (rad) one normalized action commands.
+EE_BOUNDS = {"pd_ee_waypoint": (0.15, 0.5), "pd_ee_delta_pose": (0.05, 0.2), "pd_ee_target_delta_pose": (0.05, 0.2)}
+WAYPOINT_MODE = "pd_ee_waypoint"
+# ManiSkill's end-effector controller scales rotation by its *lower* bound (negative): a normalized +1 on drx
+# turns by -rot_bound. The sign lives here, once.
+ROT_SIGN = -1.0
+
+
+def action_scale(control_mode: str = WAYPOINT_MODE, dtype=np.float32) -> np.ndarray:
+    """Normalized action [-1, 1] -> controller units (m, rad, gripper command), per dimension."""
+    pos, rot = EE_BOUNDS[control_mode]
+    return np.array([pos] * 3 + [ROT_SIGN * rot] * 3 + [1.0], dtype)
+
+
+def normalize_ee_delta(dpos: np.ndarray, drot: np.ndarray, control_mode: str = WAYPOINT_MODE):
+    """A tcp delta (m, rad) -> the normalized translation and rotation the controller takes (rotation clipped by
+    its norm to 1, as the controller clips it). Works on numpy arrays and torch tensors of shape [N, 3]."""
+    pos, rot = EE_BOUNDS[control_mode]
+    a_pos = (dpos / pos).clip(-1, 1)
+    a_rot = drot / (ROT_SIGN * rot)
+    norm = (a_rot * a_rot).sum(-1, keepdims=True) ** 0.5 if isinstance(a_rot, np.ndarray) else \
+        a_rot.norm(dim=-1, keepdim=True)
+    return a_pos, a_rot / norm.clip(min=1.0)
+
+
+# ---------------------------------------------------------------------------------------------- the gripper
+@dataclass(frozen=True)
+class GripperMap:
+    """The command g in [-1, 1] maps linearly to a per-finger joint target; the fingers stop at [0, stroke / 2].
+
+    target(g) = low + (g + 1) / 2 * (high - low); the pads' opening is 2 * clip(target, 0, stroke / 2).
+    ``low`` lies past closed on purpose: -1 keeps force on a thin object (the URDF stops the fingers at 0).
+    """
+
+    low: float = -0.01
+    high: float = 0.0425
+    stroke: float = 0.085
+
+    def finger_target(self, g):
+        return self.low + (np.clip(g, -1.0, 1.0) + 1.0) / 2.0 * (self.high - self.low)
+
+    def opening(self, g):
+        """The pads' distance (m) the command g settles at with nothing between the fingers."""
+        return 2.0 * np.clip(self.finger_target(g), 0.0, self.stroke / 2)
+
+    def command_for_opening(self, opening_m: float) -> float:
+        """The command whose free opening is ``opening_m`` (0 < opening <= stroke)."""
+        return float(2.0 * (opening_m / 2 - self.low) / (self.high - self.low) - 1.0)
+
+    def text(self) -> str:
+        closed_g = self.command_for_opening(0.0)
+        return (f"gripper g in [-1, 1]: per-finger target = {self.low * 1000:g} + (g + 1) / 2 * "
+                f"{(self.high - self.low) * 1000:g} mm; pad opening = 2 * clip(target, 0, {self.stroke * 500:g} mm) "
+                f"(g = -1: closed with force, {self.low * -1000:g} mm per finger past contact; g <= {closed_g:.3f}: "
+                f"closed; g = 0: {self.opening(0.0) * 1000:.1f} mm; g = +1: {self.opening(1.0) * 1000:.0f} mm open)")
+
+
+GRIPPER = GripperMap()
+
+# ---------------------------------------------------------------------------------------------- the workspace
+TABLE_Z = 0.0
+"""the table top in the base frame (the base sits on it)"""
+TCP_FLOOR = 0.0146
+"""lowest tcp height above the table: the fingertips, 13.6 mm below the tcp, stay 1 mm above it (a cell's
+protection zone; fingers pressed onto the table cannot close)"""
+FLOOR_Z = TABLE_Z + TCP_FLOOR
+REACH = 0.902
+"""Kinova's published reach of the 7-DoF Gen3 (m): tcp targets further from the base than this are pulled in"""
+
+
+def workspace_json() -> dict:
+    return {"frame": "robot base (z up, the table top at z = 0)", "tcp_floor_z_m": FLOOR_Z,
+            "reach_m": REACH,
+            "rule": "a commanded tcp target below tcp_floor_z_m is raised to it (forward() applies this from the "
+                    "state's tcp_pose.z, as the simulator did in training); targets beyond reach_m from the base "
+                    "origin are pulled back along the ray"}
+
+
+# ---------------------------------------------------------------------------------------------- the camera
+# Kinova Gen3 vision module (Omnivision OV5640 colour, Intel RealSense D410 depth), as published: colour 65 deg
+# diagonal FOV at 16:9, depth 72 deg diagonal. The simulated camera renders the centre square of the colour
+# sensor (its vertical FOV), the view a policy sees after `s2r.deploy` crops a real frame the same way.
+COLOR_DIAG_FOV_DEG = 65.0
+DEPTH_DIAG_FOV_DEG = 72.0
+COLOR_ASPECT = 16 / 9
+CAMERA = "hand_camera"
+CAMERA_FRAME = "camera_color_frame"
+
+
+def vertical_fov(diag_fov_deg: float, aspect: float) -> float:
+    """Vertical field of view (rad) of a sensor given its diagonal FOV and width/height aspect."""
+    t = np.tan(np.deg2rad(diag_fov_deg) / 2)
+    return float(2 * np.arctan(t / np.hypot(aspect, 1.0)))
+
+
+HAND_CAMERA_FOVY = vertical_fov(COLOR_DIAG_FOV_DEG, COLOR_ASPECT)  # ~0.605 rad (34.7 deg)
+
+
+def state_vector(qpos: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
+    """The policy's state (STATE) from the 9 joint positions and the tcp pose (x y z qw qx qy qz)."""
+    out = np.concatenate([np.asarray(qpos, np.float32).reshape(-1, len(JOINTS)),
+                          np.asarray(tcp_pose, np.float32).reshape(-1, 7)], axis=1)
+    return out[0] if np.ndim(qpos) == 1 else out
+
+
+def action_json(control_mode: str, decision_period_s: float) -> dict:
+    scale = action_scale(control_mode)
+    return {
+        **ACTION.as_json(),
+        "bounds": {"low": (-np.abs(scale)).tolist(), "high": np.abs(scale).tolist()},
+        "scale_from_normalized": scale.tolist(),
+        "meaning": "end-effector (tcp) delta in the base frame: translation, then XYZ-Euler rotation "
+                   "(ManiSkill's root-aligned body rotation; its sign convention), applied as one waypoint "
+                   f"tracked for {decision_period_s:.2f} s",
+        "gripper": {"meaning": GRIPPER.text(), "finger_target_low_m": GRIPPER.low,
+                    "finger_target_high_m": GRIPPER.high, "stroke_m": GRIPPER.stroke},
+    }
+
+
+__all__ = ["ACTION", "CAMERA", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "JOINTS", "JOINT_ALIASES", "Layout", "PRIV",
+           "REACH", "STATE", "TCP_FLOOR", "action_json", "action_scale", "normalize_ee_delta", "state_vector",
+           "workspace_json"]

@@ -1,0 +1,357 @@
+"""The replayer: per image topic, decode and adapt each frame, run the bundle in batches, accumulate what the gap
+report needs; ``OutputLog`` writes replay.mcap (the camera messages as they were, beside the policy's actions)."""
+
+from __future__ import annotations
+
+import json
+import re
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+
+from s2r.gap import ColorStats, OODScorer
+from s2r.progress import tqdm
+
+from .adapt import CropPlan, adapt, plan_crop
+from .bundle import BundleError, Policy
+from .decode import UnsupportedEncoding, compressed_size_hint, decode, stamp_ns
+from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, scan
+
+ACTION_TOPIC = "/s2r/policy_action"
+
+
+@dataclass
+class TopicSettings:
+    """What is known of a topic before its frames: its schema, decoder kind, calibration topic, crop."""
+
+    topic: str
+    schema: str
+    kind: str
+    info_topic: Optional[str] = None
+    plan: Optional[CropPlan] = None
+    encoding: str = ""
+    frame_kind: str = ""
+
+
+@dataclass
+class TopicAccumulators:
+    """What the report is computed from, growing with each batch."""
+
+    frames: int = 0
+    failed_frames: int = 0
+    errors: list = field(default_factory=list)
+    unsupported: Optional[str] = None
+    times: list = field(default_factory=list)
+    feats: list = field(default_factory=list)
+    actions: list = field(default_factory=list)
+    color: ColorStats = field(default_factory=ColorStats)
+    depth: list = field(default_factory=list)
+    samples: list = field(default_factory=list)  # (original, adapted, scale) for figures
+
+    def fail(self, e: Exception) -> None:
+        self.failed_frames += 1
+        if len(self.errors) < 5:
+            self.errors.append(f"{type(e).__name__}: {e}")
+
+
+@dataclass
+class TopicState:
+    """One image topic of one log: settings, the frames waiting for the next batch, the accumulators."""
+
+    settings: TopicSettings
+    pending: list = field(default_factory=list)
+    acc: TopicAccumulators = field(default_factory=TopicAccumulators)
+
+    @property
+    def topic(self) -> str:
+        return self.settings.topic
+
+
+def _safe(topic: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", topic.strip("/")) or "topic"
+
+
+class Replayer:
+    """Replays logs through one bundle; ``cfg`` is the ReplayConfig."""
+
+    def __init__(self, policy: Policy, cfg):
+        self.p, self.cfg = policy, cfg
+        self.meta = policy.meta
+        self.size = self.meta["observation"]["image"]["height"]
+        self.pool = ThreadPoolExecutor(cfg.decode_threads)
+        self.ref = policy.reference
+        if self.ref is None:
+            raise BundleError(f"bundle {policy.path}: sim_reference.npz is missing; re-run `s2r export`")
+        self.ood = OODScorer(self.ref["feature_mean"], self.ref["feature_cov"], self.ref["feature_sample"])
+        self.state = torch.as_tensor(self.ref["state_mean"], dtype=torch.float32)
+        self.scale = np.asarray(self.meta["action"]["scale_from_normalized"], np.float32)
+        self.csv_rows: list = []
+
+    # ------------------------------------------------------------------ per frame
+    def _decode_adapt(self, st: TopicSettings, m, intr):
+        """(Decoded, adapted image), (Decoded, None) for depth, or (the exception, None) for a frame that fails."""
+        try:
+            if st.plan is None or (intr is not None and st.plan.note.startswith("no CameraInfo")):
+                hint = compressed_size_hint(m.msg) if st.kind == "compressed" else None
+                if hint is None:
+                    h, w = decode(st.kind, m.msg, 1).image.shape[:2]
+                else:
+                    w, h = hint
+                st.plan = plan_crop(w, h, self.meta["observation"]["image"], intr)
+            d = decode(st.kind, m.msg, st.plan.reduce)
+            return (d, None) if d.kind == "depth" else (d, adapt(d, st.plan, self.size))
+        except Exception as e:  # noqa: BLE001  (a corrupt frame is counted and skipped; unsupported is named)
+            return e, None
+
+    def flush(self, ts: TopicState) -> list:
+        """Decode and run the pending frames of a topic; returns (log_time, stamp, action) for the output log."""
+        if not ts.pending:
+            return []
+        pend, ts.pending = ts.pending, []
+        st, acc = ts.settings, ts.acc
+        results = list(self.pool.map(lambda a: self._decode_adapt(st, a[0], a[1]), [(m, i) for m, i, _ in pend]))
+        imgs, times = [], []
+        for (m, _, t), (d, img) in zip(pend, results):
+            if isinstance(d, UnsupportedEncoding):
+                acc.unsupported = str(d)
+                acc.failed_frames += 1
+                continue
+            if isinstance(d, Exception):
+                acc.fail(d)
+                continue
+            st.encoding, st.frame_kind = d.encoding, d.kind
+            if d.kind == "depth":
+                v = d.image[np.isfinite(d.image) & (d.image > 0)]
+                acc.depth.append((float(np.median(v)) if v.size else float("nan"), float(v.size) / d.image.size))
+                acc.frames += 1
+                acc.times.append(t)
+                continue
+            imgs.append(img)
+            times.append((t, m.log_time))
+            if len(acc.samples) < 6 or (acc.frames % 97 == 0 and len(acc.samples) < 12):
+                acc.samples.append((d.image if d.image.shape[2] == 3 else np.repeat(d.image, 3, 2), img, d.scale))
+        if not imgs:
+            return []
+        return self._run_policy(acc, np.stack(imgs), times)
+
+    def _run_policy(self, acc: TopicAccumulators, imgs: np.ndarray, times: list) -> list:
+        batch = torch.from_numpy(imgs)
+        with torch.no_grad():
+            feats = self.p.module.features(batch).numpy()
+            acts = self.p.module(batch, self.state.expand(len(imgs), -1)).numpy()
+        acc.feats.append(feats)
+        acc.actions.append(acts)
+        acc.color.update(imgs[..., :3])
+        acc.frames += len(imgs)
+        acc.times.extend(t for t, _ in times)
+        return [(lt, t, a) for (t, lt), a in zip(times, acts)]
+
+    # ------------------------------------------------------------------ per file
+    def _image_topics(self, path: Path, sc) -> dict:
+        images = {t: s for t, s in sc.topics.items() if classify(s) in ("raw", "compressed")}
+        if self.cfg.topic is not None:
+            if self.cfg.topic not in sc.topics:
+                raise LogError(f"{path}: no topic {self.cfg.topic!r}; image topics: {', '.join(images) or 'none'}")
+            if self.cfg.topic not in images:
+                raise LogError(f"{path}: topic {self.cfg.topic!r} is {sc.topics[self.cfg.topic]}, not an image; "
+                               f"image topics: {', '.join(images) or 'none'}")
+            images = {self.cfg.topic: images[self.cfg.topic]}
+        if not images and sc.truncated and not sc.topics:
+            raise LogError(f"{path}: truncated before its first message ({sc.error}); copy the log again")
+        if not images:
+            listing = ", ".join(f"{t} ({s})" for t, s in sorted(sc.topics.items())) or "none"
+            raise LogError(f"{path}: no camera stream (no Image/CompressedImage/RawImage topic); topics found: {listing}")
+        return images
+
+    def run_file(self, path: Path, out_dir: Path, writer) -> dict:
+        """One pass over the log: calibrations, joint states and actions as they come, frames in batches."""
+        sc = scan(path)
+        images = self._image_topics(path, sc)
+        info_topics = [t for t, s in sc.topics.items() if classify(s) == "camera_info"]
+        action_topics = [t for t, s in sc.topics.items() if classify(s) == "action"]
+        states = {t: TopicState(TopicSettings(t, s, classify(s), info_topic=info_topic_for(t, info_topics)))
+                  for t, s in images.items()}
+        intr: dict[str, dict] = {}
+        logged: dict[int, np.ndarray] = {}
+        joint_state_msgs = 0
+        bar = tqdm(total=sum(sc.counts.get(t, 0) for t in images) or None, desc=path.name, unit="frame", leave=False)
+        for m in iter_messages(path, topics=set(images) | set(info_topics) | set(action_topics), scan_result=sc):
+            ok = m.msg is not None and not isinstance(m.msg, Exception)
+            if m.kind == "camera_info" and ok:
+                intr.update({m.topic: ci} if (ci := camera_info(m.msg)) else {})
+            elif m.kind == "joint_state":
+                joint_state_msgs += 1
+            elif m.kind == "action" and ok and getattr(m.msg, "data", None) is not None:
+                logged[m.log_time] = np.asarray(list(m.msg.data), np.float32)
+            ts = states.get(m.topic)
+            if ts is None or (self.cfg.max_frames and ts.acc.frames + len(ts.pending) >= self.cfg.max_frames):
+                continue
+            if writer is not None and self.cfg.copy_camera:
+                writer.copy(path, m)
+            bar.update(1)
+            if not ok:
+                if isinstance(m.msg, Exception):
+                    ts.acc.fail(m.msg)
+                else:
+                    ts.acc.failed_frames += 1
+                continue
+            info = intr.get(ts.settings.info_topic) if ts.settings.info_topic else None
+            ts.pending.append((m, info, stamp_ns(m.msg) or m.log_time))
+            if len(ts.pending) >= self.cfg.batch:
+                self._emit(writer, ts, self.flush(ts))
+        for ts in states.values():
+            self._emit(writer, ts, self.flush(ts))
+        bar.close()
+        self._count_skipped(sc, states)
+        report = dict(file=str(path), truncated=sc.truncated, truncation=sc.error,
+                      skipped=[{k: v for k, v in d.items() if k != "by_channel"} for d in sc.skipped],
+                      topics_found=dict(sorted(sc.topics.items())), topics=[])
+        for ts in states.values():
+            info = intr.get(ts.settings.info_topic) if ts.settings.info_topic else None
+            report["topics"].append(self.topic_report(ts, info, logged, joint_state_msgs, out_dir, path))
+        return report
+
+    @staticmethod
+    def _count_skipped(sc, states: dict) -> None:
+        """The messages of damaged chunks (bad compression, failed CRC) count as failed frames of their topic."""
+        for d in sc.skipped:
+            for cid, n in (d.get("by_channel") or {}).items():
+                ts = states.get(sc.channel_topics.get(cid))
+                if ts is not None and n:
+                    ts.acc.failed_frames += n
+                    if len(ts.acc.errors) < 5:
+                        ts.acc.errors.append(f"{n} messages in a damaged chunk at bytes {d['start']}-{d['end']} "
+                                             f"({d['reason']})")
+
+    def _emit(self, writer, ts: TopicState, rows: list) -> None:
+        for lt, t, a in rows:
+            self.csv_rows.append([ts.topic, t, *[f"{x:.6g}" for x in a]])
+            if writer is not None:
+                writer.write_action(ts.topic, lt, t, a)
+
+    # ------------------------------------------------------------------ metrics and figures
+    def topic_report(self, ts: TopicState, intr, logged, joint_state_msgs, out_dir: Path, path: Path) -> dict:
+        from s2r.gap import action_gap, feature_gap
+
+        st, acc = ts.settings, ts.acc
+        rep = dict(topic=st.topic, schema=st.schema, encoding=st.encoding, frames=acc.frames,
+                   failed_frames=acc.failed_frames, kind=st.frame_kind or ("unsupported" if acc.unsupported else ""),
+                   camera_info=st.info_topic if intr else None, crop=st.plan.as_dict() if st.plan else None,
+                   errors=acc.errors)
+        if acc.unsupported and acc.frames == 0:
+            return {**rep, "error": acc.unsupported}
+        if st.frame_kind == "depth":
+            med = [d[0] for d in acc.depth]
+            rep["depth"] = dict(median_m=_finite(np.nanmedian(med)) if med else None,
+                                valid_fraction=float(np.mean([d[1] for d in acc.depth])) if acc.depth else None,
+                                note="depth stream: the policy takes RGB, so depth is reported, not evaluated")
+            return rep
+        if acc.frames == 0:
+            return {**rep, "error": "no frame could be decoded"}
+        F, A = np.concatenate(acc.feats), np.concatenate(acc.actions)
+        ood = self.ood(F)
+        names = self.meta["action"]["layout"]
+        gap = feature_gap(F, self.ref)
+        gap["color"] = acc.color.gap_to(self.ref)
+        gap["actions"] = action_gap(A / self.scale, self.ref["action_sample"], names)
+        gap["ood"] = dict(mean=float(ood.mean()), max=float(ood.max()), fraction_over_1=float((ood > 1).mean()))
+        gap["open_loop_error"] = self._open_loop(acc, A, logged, joint_state_msgs, names)
+        rep.update(gap=gap, action_mean=A.mean(0).tolist())
+        if self.cfg.figures:
+            rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
+        return rep
+
+    def _open_loop(self, acc: TopicAccumulators, A: np.ndarray, logged: dict, joint_state_msgs: int, names) -> dict:
+        if not logged:
+            note = (f"{joint_state_msgs} JointState messages but no logged action topic; open-loop action error "
+                    "needs the commanded actions") if joint_state_msgs else "no logged action topic"
+            return dict(note=note)
+        keys = np.array(sorted(logged))
+        times = np.asarray(acc.times[-len(A):], np.int64)
+        idx = np.clip(np.searchsorted(keys, times), 0, len(keys) - 1)
+        L = np.stack([logged[int(keys[i])] for i in idx])[:, :A.shape[1]]
+        err = np.abs(A / self.scale - L / self.scale).mean(0)
+        return dict(per_dim=dict(zip(names, err.tolist())), mean=float(err.mean()),
+                    note="|policy - logged action| / action scale")
+
+    def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
+        from .figures import actions_figure, cam_figure, frames_figure, ood_figure
+
+        acc, topic = ts.acc, ts.topic
+        base = out_dir / f"{_safe(path.stem)}__{_safe(topic)}"
+        t = np.asarray(acc.times[-len(ood):], np.float64)
+        t = (t - t[0]) / 1e9
+        figs = dict(
+            frames=frames_figure(acc.samples, ts.settings.plan, self.ref["frames"], Path(f"{base}__frames.png"), topic),
+            cam=cam_figure(self.p.module, [s[1] for s in acc.samples[:6]], self.state, self.ref["priv_mean"],
+                           Path(f"{base}__cam.png"), topic),
+            ood=ood_figure(t, ood, Path(f"{base}__ood.png"), topic),
+            actions=actions_figure(t, A, self.ref["action_sample"], self.meta["action"]["layout"],
+                                   Path(f"{base}__actions.png"), topic))
+        return {k: Path(v).name for k, v in figs.items()}
+
+
+def _finite(x) -> Optional[float]:
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+class OutputLog:
+    """replay.mcap: the evaluated camera messages, copied as they were (their own schema and channel, keyed by
+    source file and id, so same-named schemas of two logs stay apart), beside the policy's actions (JSON)."""
+
+    def __init__(self, path: Path):
+        from mcap.writer import Writer
+
+        self.path = path
+        self.tmp = path.with_name("." + path.name + ".tmp")
+        self.f = open(self.tmp, "wb")
+        self.w = Writer(self.f)
+        self.w.start(profile="", library="s2r replay")
+        self.action_schema = self.w.register_schema(name="s2r.PolicyAction", encoding="jsonschema", data=json.dumps({
+            "type": "object", "properties": {"camera_topic": {"type": "string"}, "stamp_ns": {"type": "integer"},
+                                             "action": {"type": "array", "items": {"type": "number"}}}}).encode())
+        self.action_channel: dict = {}
+        self.schemas: dict = {}
+        self.channels: dict = {}
+
+    def copy(self, src: Path, m) -> None:
+        """Copy a message with its channel and schema as the source log holds them (no second read)."""
+        key = (str(src), m.channel_id)
+        if key not in self.channels:
+            sid = 0
+            if m.schema_record is not None:
+                skey = (str(src), m.schema_record.id)
+                if skey not in self.schemas:
+                    sc = m.schema_record
+                    self.schemas[skey] = self.w.register_schema(name=sc.name, encoding=sc.encoding, data=sc.data)
+                sid = self.schemas[skey]
+            ch = m.channel
+            self.channels[key] = self.w.register_channel(topic=ch.topic, message_encoding=ch.message_encoding,
+                                                         schema_id=sid, metadata=dict(ch.metadata or {}))
+        self.w.add_message(channel_id=self.channels[key], log_time=m.log_time, publish_time=m.log_time, data=m.raw)
+
+    def write_action(self, camera_topic: str, log_time: int, stamp: int, action) -> None:
+        if camera_topic not in self.action_channel:
+            suffix = "" if not self.action_channel else "/" + _safe(camera_topic)
+            self.action_channel[camera_topic] = self.w.register_channel(
+                topic=ACTION_TOPIC + suffix, message_encoding="json", schema_id=self.action_schema)
+        data = json.dumps({"camera_topic": camera_topic, "stamp_ns": int(stamp),
+                           "action": [float(x) for x in action]}).encode()
+        self.w.add_message(channel_id=self.action_channel[camera_topic], log_time=int(log_time),
+                           publish_time=int(log_time), data=data)
+
+    def close(self, keep: bool = True) -> None:
+        """Finish the file and move it into place, or (a refused run) remove it."""
+        import os
+
+        self.w.finish()
+        self.f.close()
+        if keep:
+            os.replace(self.tmp, self.path)
+        else:
+            self.tmp.unlink(missing_ok=True)

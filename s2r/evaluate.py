@@ -1,0 +1,132 @@
+"""``s2r eval``: success rate, returns and lengths of a checkpoint or of an exported bundle on seeded episodes.
+
+With ``--policy BUNDLE`` the simulator is driven through the path a robot would use: the TorchScript module's
+``forward`` (controller units), converted back to the controller's normalized action with the scale that
+``policy.json`` publishes. The trainer's held-out evaluations call ``evaluate`` too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from s2r.progress import tqdm
+
+
+@dataclass
+class EvalConfig:
+    """Evaluate a checkpoint, or an exported bundle through the path a robot would use."""
+
+    out: Path
+    """report JSON: success_rate, per-episode returns and lengths"""
+    checkpoint: Optional[Path] = None
+    policy: Optional[Path] = None
+    """an exported bundle folder (policy.pt + policy.json)"""
+    episodes: int = 100
+    seed: int = 1_000_000
+    profile: Optional[str] = None
+    """default: the profile the policy was trained with"""
+    num_envs: int = 2
+    reward_mode: Optional[str] = None
+    torch_threads: int = 2
+    """threads of the policy's inference in this process"""
+
+
+def agent_policy(agent):
+    """The deterministic action of an eager ActorCritic, for evaluate()."""
+    import torch
+
+    from s2r.models import image_input
+
+    @torch.no_grad()
+    def act(o) -> np.ndarray:
+        return agent(image_input(o), o["state"]).numpy()
+    return act
+
+
+def bundle_policy(bundle):
+    """A robot-side policy: uint8 image + state -> forward() in controller units -> normalized for the sim."""
+    import torch
+
+    from s2r.models import image_input
+
+    scale = torch.tensor(bundle.meta["action"]["scale_from_normalized"], dtype=torch.float32)
+
+    @torch.no_grad()
+    def act(o):
+        return (bundle.module(image_input(o), o["state"]) / scale).numpy()
+    return act
+
+
+def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None) -> dict:
+    """Episode k on seed ``seed + k``, deterministic actions: rounds of one episode per worker."""
+    from s2r.envs.vector import final_infos, to_torch
+
+    n = envs.num_envs
+    successes, returns, lengths = [], [], []
+    bar = tqdm(total=episodes, desc=desc, unit="ep", disable=None if desc else True)
+    for first in range(0, episodes, n):
+        k = min(n, episodes - first)
+        obs, _ = envs.reset(seed=[seed + first + i for i in range(n)])
+        ret, length, running = np.zeros(n), np.zeros(n, int), np.arange(n) < k
+        ok = np.zeros(n, bool)
+        while running.any():
+            obs, r, term, trunc, info = envs.step(policy(to_torch(obs)))
+            ret += r * running
+            length += running
+            done = term | trunc
+            for i, fi in zip(np.flatnonzero(done), final_infos(info, done)):
+                if running[i]:
+                    ok[i], running[i] = bool(fi.get("success", False)), False
+        successes += ok[:k].tolist()
+        returns += ret[:k].tolist()
+        lengths += length[:k].tolist()
+        bar.update(k)
+        bar.set_postfix(success=f"{np.mean(successes):.2f}")
+    bar.close()
+    return dict(success_rate=float(np.mean(successes)), returns=returns, lengths=lengths, successes=successes)
+
+
+def _policy_and_env(cfg: EvalConfig):
+    from s2r.checkpoint import load_agent, load_checkpoint
+    from s2r.config import EnvConfig
+    from s2r.deploy import BundleError, load_policy
+    from s2r.errors import UserError
+
+    if cfg.checkpoint is not None:
+        agent, env = load_agent(load_checkpoint(cfg.checkpoint))
+        return agent_policy(agent), env, str(cfg.checkpoint)
+    try:
+        bundle = load_policy(cfg.policy, with_reference=False)
+    except BundleError as e:
+        raise UserError(str(e)) from None
+    env = EnvConfig(**bundle.meta["env"])
+    return bundle_policy(bundle), env, str(cfg.policy)
+
+
+def run(cfg: EvalConfig) -> dict:
+    import torch
+
+    from s2r.envs.vector import make_vector_env
+    from s2r.errors import UserError
+    from s2r.io import write_json
+
+    if (cfg.checkpoint is None) == (cfg.policy is None):
+        raise UserError("pass exactly one of --checkpoint CKPT or --policy BUNDLE")
+    torch.set_num_threads(cfg.torch_threads)
+    policy, env, source = _policy_and_env(cfg)
+    env.profile = cfg.profile or env.profile
+    env.reward_mode = cfg.reward_mode or env.reward_mode
+    envs = make_vector_env(env, cfg.num_envs)
+    try:
+        res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval")
+    finally:
+        envs.close()
+    out = dict(source=source, profile=env.profile, episodes=cfg.episodes, seed=cfg.seed,
+               success_rate=res["success_rate"], returns=res["returns"], lengths=res["lengths"],
+               successes=res["successes"], mean_return=float(np.mean(res["returns"])))
+    write_json(cfg.out, out)
+    return dict(out=str(cfg.out), success_rate=out["success_rate"], mean_return=out["mean_return"])

@@ -1,0 +1,150 @@
+"""The trainer's state on disk: checkpoints (policy, trained weights, optimizer, RNG, ADR, counters), resume,
+metrics.csv and the signals that ask a run to save and stop."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+from s2r.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from s2r.errors import UserError
+from s2r.io import write_text
+
+from .config import TrainConfig, to_dict
+
+# the settings a resumed run must share with the run it continues
+RESUME_KEYS = ("num_envs", "num_steps", "seed")
+RESUME_ENV_KEYS = ("profile", "control_mode", "image_size", "obs_mode")
+
+
+@dataclass
+class Progress:
+    """Where a run stands; saved in every checkpoint."""
+
+    update: int = 0
+    global_step: int = 0
+    best: float = -1.0
+    ev_ema: float = 0.0
+    """the critic's explained variance, smoothed over updates: PPO's gradient waits for a critic"""
+    last_eval: Optional[float] = None
+    wall_offset: float = 0.0
+
+
+class Checkpoints:
+    """checkpoints/*.pt of one run: the evaluated (EMA) policy as ``model``, the trained weights as ``online``."""
+
+    def __init__(self, run_dir: Path, cfg: TrainConfig, t_start: float):
+        self.dir, self.cfg, self.t_start = Path(run_dir) / "checkpoints", cfg, t_start
+        self.latest = self.dir / "latest.pt"
+        self.bc = self.dir / "bc.pt"
+
+    def resume_point(self) -> Optional[Path]:
+        """The checkpoint a resumed run continues from: the last PPO one, else the cloned policy (a run killed
+        between behaviour cloning and its first PPO checkpoint), else none (demos, if written, are reused)."""
+        return next((p for p in (self.latest, self.bc) if p.exists()), None)
+
+    def save(self, name: str, ln, p: Progress, update: int) -> None:
+        """``ln``: the Learner (agent, policy, optimizer, adr)."""
+        save_checkpoint(self.dir / name, dict(
+            model=ln.policy.state_dict(), optimizer=ln.optimizer.state_dict(), update=update,
+            global_step=p.global_step, rng=rng_state(), adr=ln.adr.state_dict() if ln.adr else None, best=p.best,
+            ev_ema=p.ev_ema, config=to_dict(self.cfg), wall_time=p.wall_offset + time.time() - self.t_start,
+            eval_success_rate=p.last_eval,
+            **(dict(online=ln.agent.state_dict()) if ln.policy is not ln.agent else {})))
+
+    def resume(self, ln, envs) -> Progress:
+        """Load the resume point into the learner and return where the run stood."""
+        path = self.resume_point()
+        ckpt = load_checkpoint(path)
+        ln.agent.load_state_dict(ckpt.get("online", ckpt["model"]))
+        ln.policy.load_state_dict(ckpt["model"])
+        ln.optimizer.load_state_dict(ckpt["optimizer"])
+        if ln.adr is not None and ckpt.get("adr"):
+            ln.adr.load_state_dict(ckpt["adr"])
+            envs.call("set_adr_state", ln.adr.state_dict())
+        set_rng_state(ckpt["rng"])
+        print(f"resumed {self.dir.parent} from {path.name} at update {ckpt['update']} (step {ckpt['global_step']})")
+        return Progress(update=ckpt["update"], global_step=ckpt["global_step"], best=ckpt.get("best", -1.0),
+                        ev_ema=ckpt.get("ev_ema", 0.0), last_eval=ckpt.get("eval_success_rate"),
+                        wall_offset=ckpt["wall_time"])
+
+
+def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
+    """Refuse bad input before anything starts: a run dir that holds a run (or not, with --resume), a resumed
+    run's settings that differ, a bad profile or count."""
+    from s2r.randomizers import ProfileError, load_profile
+
+    run_dir = ckpts.dir.parent
+    point = ckpts.resume_point()
+    if cfg.resume and point is None and not (run_dir / "demos.npz").exists():
+        raise UserError(f"--resume: {run_dir} holds no checkpoint and no demos.npz; start the run without --resume")
+    if not cfg.resume and point is not None:
+        raise UserError(f"{run_dir} already holds a run ({point.name}); pass --resume to continue it or choose "
+                        "another --run-dir")
+    try:
+        load_profile(cfg.env.profile, axes=cfg.env.axes)
+    except ProfileError as e:
+        raise UserError(str(e)) from None
+    if cfg.num_envs < 1 or cfg.total_steps < 1:
+        raise UserError("--num-envs and --total-steps must be at least 1")
+    if cfg.resume and point is not None:
+        check_resumable(load_checkpoint(point)["config"], cfg)
+    elif cfg.resume:
+        print(f"resuming {run_dir} after its demonstrations (demos.npz): behaviour cloning starts again")
+
+
+def check_resumable(saved: dict, cfg: TrainConfig) -> None:
+    from s2r.config import _flat_env
+
+    now = to_dict(cfg)
+    saved_env = saved["env"] if isinstance(saved.get("env"), dict) else _flat_env(saved)
+    pairs = [(k, saved.get(k), now[k]) for k in RESUME_KEYS]
+    pairs += [(k, saved_env.get(k), now["env"][k]) for k in RESUME_ENV_KEYS]
+    for k, was, is_ in pairs:
+        if was != is_:
+            raise UserError(f"--resume: --{k.replace('_', '-')} {is_} differs from the run's {was}")
+
+
+class MetricsLog:
+    """metrics.csv, one row per update; on resume, rows past the checkpoint's step are dropped."""
+
+    def __init__(self, path: Path, fields: list[str], resume_step: Optional[int] = None):
+        self.path, self.fields = Path(path), fields
+        rows = []
+        if resume_step is not None and self.path.exists():
+            with open(self.path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(float(r["global_step"])) <= resume_step]
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+        write_text(self.path, buf.getvalue())
+
+    def write(self, row: dict[str, Any]) -> None:
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore").writerow(
+                {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+            f.flush()
+            os.fsync(f.fileno())
+
+
+class StopFlag:
+    """SIGINT / SIGTERM ask the loop to save and leave at the end of the current update."""
+
+    def __init__(self):
+        self.stop = False
+        self.signal: Optional[str] = None
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, self._handle)
+
+    def _handle(self, signum, frame):
+        if self.stop:  # a second Ctrl-C: leave now
+            raise KeyboardInterrupt
+        self.stop = True
+        self.signal = signal.Signals(signum).name

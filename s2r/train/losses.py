@@ -1,0 +1,188 @@
+"""The learner's maths: GAE, PPO's clipped surrogate and value loss, the BC and auxiliary terms, the update."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from s2r import contract
+from s2r.models import ActorCritic, image_input
+from s2r.progress import tqdm
+
+from .config import TrainConfig
+
+AUX_SCALE = 10.0  # tcp->dice in decimetres: targets of order one
+TCP_TO_DICE = contract.PRIV.slice("tcp_to_dice")
+
+
+class Diverged(RuntimeError):
+    pass
+
+
+def compute_gae(rewards, values, dones, next_value, next_done, gamma: float, lam: float):
+    """Generalized advantage estimation over a [T, N] rollout (CleanRL's convention: dones[t] marks that
+    obs[t] starts a new episode). Returns (advantages, returns)."""
+    T = rewards.shape[0]
+    advantages = torch.zeros_like(rewards)
+    lastgaelam = torch.zeros_like(rewards[0])
+    for t in reversed(range(T)):
+        if t == T - 1:
+            nextnonterminal, nextvalues = 1.0 - next_done, next_value
+        else:
+            nextnonterminal, nextvalues = 1.0 - dones[t + 1], values[t + 1]
+        delta = rewards[t] + gamma * nextvalues * nextnonterminal - values[t]
+        advantages[t] = lastgaelam = delta + gamma * lam * nextnonterminal * lastgaelam
+    return advantages, advantages + values
+
+
+def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip: float, mask: torch.Tensor | None = None):
+    """PPO's clipped objective as a loss: mean of max(-A r, -A clip(r, 1 - e, 1 + e)) over the masked samples."""
+    loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+    if mask is None:
+        return loss.mean()
+    return (loss * mask).sum() / mask.sum().clamp(min=1)
+
+
+def value_loss(new: torch.Tensor, old: torch.Tensor, ret: torch.Tensor, clip: float | None) -> torch.Tensor:
+    if clip is None:
+        return 0.5 * ((new - ret) ** 2).mean()
+    clipped = old + (new - old).clamp(-clip, clip)
+    return 0.5 * torch.max((new - ret) ** 2, (clipped - ret) ** 2).mean()
+
+
+def context_targets(priv: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
+    """Objectness (dice in view) and grippability (dice between the open fingers) labels."""
+    tcp_to_dice = priv[:, TCP_TO_DICE]
+    grippable = (tcp_to_dice[:, :2].norm(dim=1) < 0.012) & (tcp_to_dice[:, 2].abs() < 0.015)
+    return torch.stack([visible.float(), grippable.float()], dim=1)
+
+
+def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor, state: torch.Tensor,
+             visible: torch.Tensor | None = None) -> torch.Tensor:
+    """Regress the dice's position relative to the tcp from the image features (privileged label), on the frames
+    that show the dice: where it is out of view the target is unknowable from the image, and regressing it
+    anyway (large, random targets) pulled the encoder apart once the policy's own wanderings were in the data.
+    The target is in the heading frame (the camera's), what the image shows."""
+    target = agent.heading.rotate(priv[:, TCP_TO_DICE], state, inverse=True) * AUX_SCALE
+    err = (agent.aux(feat) - target).pow(2).mean(1)
+    if visible is None:
+        return err.mean()
+    m = visible.float()
+    return (err * m).sum() / m.sum().clamp(min=1)
+
+
+def bc_loss(agent: ActorCritic, batch: dict[str, torch.Tensor], aux_coef: float = 0.0) -> torch.Tensor:
+    feat = agent.features(image_input(batch))
+    loss = F.mse_loss(agent.actor_mean(feat, batch["state"]), batch["expert"].clamp(-1, 1))
+    if not aux_coef:
+        return loss
+    return loss + aux_coef * aux_loss(agent, feat, batch["priv"], batch["state"], batch.get("visible"))
+
+
+def behaviour_clone(agent: ActorCritic, demos: dict[str, torch.Tensor], cfg: TrainConfig) -> float:
+    """The warm start: the actor (and the auxiliary head) regressed onto the expert's demonstrations."""
+    opt = torch.optim.Adam(agent.parameters(), lr=cfg.bc_lr)
+    n = len(demos["state"])
+    g = torch.Generator().manual_seed(cfg.seed)
+    bs = min(cfg.bc_batch_size, n)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.bc_epochs * max(1, n // bs))
+    bar = tqdm(range(cfg.bc_epochs), desc="behaviour cloning", unit="epoch")
+    loss_val = float("nan")
+    for _ in bar:
+        perm = torch.randperm(n, generator=g)
+        losses = []
+        for s in range(0, n - bs + 1, bs):
+            idx = perm[s:s + bs]
+            loss = bc_loss(agent, {k: v[idx] for k, v in demos.items()}, cfg.aux_coef)
+            if not torch.isfinite(loss):
+                raise Diverged(f"behaviour cloning loss is {loss.item()}")
+            opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), 1.0)
+            opt.step()
+            sched.step()
+            losses.append(loss.item())
+        loss_val = float(np.mean(losses))
+        bar.set_postfix(mse=f"{loss_val:.4f}")
+    return loss_val
+
+
+@dataclass
+class Weights:
+    """This update's loss weights (the surrogate's gate, the decaying BC term) and learning rate."""
+
+    pg: float
+    bc: float
+    lr: float
+
+
+def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfig, w: Weights):
+    """PPO's loss on one minibatch of the rollout, plus BC on demos and relabelled visits, aux and context."""
+    feat = agent.features(image_input(mb))
+    dist = agent.dist(feat, mb["state"])
+    logratio = dist.log_prob(mb["actions"]).sum(1) - mb["logprobs"]
+    ratio = logratio.exp()
+    learner = mb["learner"].float()
+    with torch.no_grad():
+        approx_kl = (((ratio - 1) - logratio) * learner).sum() / learner.sum().clamp(min=1)
+        clipfrac = ((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item()
+    adv = mb["advantages"]
+    if cfg.norm_adv:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    pg_loss = clipped_surrogate(ratio, adv, cfg.clip_coef, learner)
+    v_loss = value_loss(agent.value(feat, mb["state"], mb["priv"]), mb["values"], mb["returns"],
+                        cfg.clip_coef if cfg.clip_vloss else None)
+    ent = dist.entropy().sum(1).mean()
+    # BC: demos always; visited states relabelled by the expert (and teacher steps) if asked
+    bc = bc_loss(agent, bc_batch, cfg.aux_coef)
+    mean = agent.actor_mean(feat, mb["state"])
+    if cfg.relabel:
+        bc = bc + F.mse_loss(mean, mb["expert"].clamp(-1, 1))
+    elif (~mb["learner"]).any():
+        sel = ~mb["learner"]
+        bc = bc + F.mse_loss(mean[sel], mb["expert"][sel].clamp(-1, 1))
+    loss = w.pg * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + w.bc * bc
+    if cfg.aux_coef:
+        loss = loss + cfg.aux_coef * aux_loss(agent, feat, mb["priv"], mb["state"], mb["visible"])
+    ctx_loss = torch.zeros(())
+    if agent.context is not None:
+        ctx_loss = F.binary_cross_entropy_with_logits(agent.context(feat), context_targets(mb["priv"], mb["visible"]))
+        loss = loss + cfg.context_coef * ctx_loss
+    stats = dict(policy_loss=pg_loss, value_loss=v_loss, entropy=ent, approx_kl=approx_kl, bc_loss=bc,
+                 context_loss=ctx_loss)
+    return loss, stats, clipfrac
+
+
+def ppo_update(agent: ActorCritic, optimizer, batch: dict, dagger, cfg: TrainConfig, w: Weights,
+               g: torch.Generator) -> tuple[dict, float]:
+    """Epochs of minibatch steps over the flat rollout ``batch``; stops an epoch early past target_kl."""
+    n = len(batch["state"])
+    mbs = n // cfg.num_minibatches
+    clipfracs, stats = [], {}
+    for _ in range(cfg.update_epochs):
+        perm = torch.randperm(n, generator=g)
+        for s in range(0, n, mbs):
+            idx = perm[s:s + mbs]
+            mb = {k: v[idx] for k, v in batch.items()}
+            loss, st, cf = minibatch_loss(agent, mb, dagger.sample(mbs // 2, g), cfg, w)
+            clipfracs.append(cf)
+            if not torch.isfinite(loss):
+                raise Diverged(f"loss is {loss.item()} (pg {st['policy_loss'].item()}, value "
+                               f"{st['value_loss'].item()}, bc {st['bc_loss'].item()})")
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            stats = {k: v.item() for k, v in st.items()}
+        if cfg.target_kl is not None and stats["approx_kl"] > cfg.target_kl:
+            break
+    return stats, float(np.mean(clipfracs))
+
+
+def explained_variance(returns: torch.Tensor, values: torch.Tensor) -> float:
+    var_y = returns.var()
+    return float("nan") if var_y == 0 else float(1 - (returns - values).var() / var_y)

@@ -1,0 +1,130 @@
+"""Rollouts: T decisions of N workers, with the expert's labels, teacher episodes and the values for GAE."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from s2r.envs.vector import final_infos, to_torch
+from s2r.models import ActorCritic, decide, image_input
+
+from .config import TrainConfig
+
+
+def collect_demos(envs, episodes: int, seed: int, use_depth: bool, noise: float = 0.0,
+                  noise_prob: float = 0.0) -> dict[str, np.ndarray]:
+    """Run the expert (privileged state) in the workers; keep what the actor sees and the expert's actions.
+    With ``noise``, a ``noise_prob`` share of the episodes executes noisy actions (DART); labels stay clean."""
+    from s2r.progress import tqdm
+
+    buf = {k: [] for k in ("rgb", "state", "priv", "expert", "visible") + (("depth",) if use_depth else ())}
+    obs, info = envs.reset(seed=seed)
+    rng = np.random.default_rng([seed, 17])
+    noisy = rng.random(envs.num_envs) < noise_prob
+    done_eps, wins = 0, 0
+    bar = tqdm(total=episodes, desc="demos", unit="ep")
+    visible = np.ones(envs.num_envs, bool)
+    while done_eps < episodes:
+        for k in buf:
+            buf[k].append(visible.copy() if k == "visible" else obs[k].copy())
+        act = obs["expert"].copy()
+        act[:, :6] += noisy[:, None] * rng.normal(0.0, noise, (envs.num_envs, 6)).astype(np.float32)
+        obs, _, term, trunc, info = envs.step(np.clip(act, -1, 1))
+        visible = np.asarray(info.get("dice_visible", np.ones(envs.num_envs, bool)), bool)
+        done = term | trunc
+        for i, fi in zip(np.flatnonzero(done), final_infos(info, done)):
+            noisy[i] = rng.random() < noise_prob
+            done_eps += 1
+            wins += bool(fi.get("success", False))
+            bar.update(1)
+            bar.set_postfix(expert_success=f"{wins / done_eps:.2f}")
+    bar.close()
+    return {k: np.stack(v).reshape((-1,) + np.stack(v).shape[2:]) for k, v in buf.items()}
+
+
+@dataclass
+class Episodes:
+    """The learner's (not the teacher's) episodes that ended in one rollout."""
+
+    returns: list = field(default_factory=list)
+    lengths: list = field(default_factory=list)
+    successes: list = field(default_factory=list)
+
+
+class Rollout:
+    """Storage of one rollout, [T, N] per key, and its collection."""
+
+    def __init__(self, cfg: TrainConfig, action_dim: int, state_dim: int, priv_dim: int):
+        T, N, H = cfg.num_steps, cfg.num_envs, cfg.env.image_size
+        self.cfg = cfg
+        self.obs = dict(rgb=torch.zeros((T, N, H, H, 3), dtype=torch.uint8), state=torch.zeros((T, N, state_dim)),
+                        priv=torch.zeros((T, N, priv_dim)), expert=torch.zeros((T, N, action_dim)))
+        if cfg.env.use_depth:
+            self.obs["depth"] = torch.zeros((T, N, H, H, 1), dtype=torch.int32)
+        self.actions = torch.zeros((T, N, action_dim))
+        self.logprobs, self.rewards, self.dones, self.values = (torch.zeros((T, N)) for _ in range(4))
+        self.teacher, self.visible = torch.zeros((T, N), dtype=torch.bool), torch.zeros((T, N), dtype=torch.bool)
+
+    def collect(self, agent: ActorCritic, envs, update: int, sample: bool, adr=None):
+        """Seeded resets (a resumed run continues exactly as the uninterrupted one), then T steps; teacher
+        episodes (the expert acts, DAgger's beta) are drawn per episode. Returns (next_obs, next_done, episodes)."""
+        cfg = self.cfg
+        N = cfg.num_envs
+        rng = np.random.default_rng([cfg.seed, update])
+        next_obs, _ = envs.reset(seed=[int(s) for s in rng.integers(0, 10**6, N)])
+        next_done, next_visible = torch.zeros(N), torch.ones(N, dtype=torch.bool)
+        is_teacher = rng.random(N) < cfg.disturbance_prob
+        ret_acc, len_acc, eps = np.zeros(N), np.zeros(N, int), Episodes()
+        for step in range(cfg.num_steps):
+            o = to_torch(next_obs)
+            for k in self.obs:
+                self.obs[k][step] = o[k]
+            self.dones[step], self.visible[step] = next_done, next_visible
+            with torch.no_grad():
+                feat = agent.features(image_input(o))
+                dist = agent.dist(feat, o["state"])
+                action = dist.sample() if sample else decide(dist.mean)
+                action[is_teacher] = o["expert"][is_teacher]  # the teacher acts; PPO will not learn from it
+                self.logprobs[step] = dist.log_prob(action).sum(1)
+                self.values[step] = agent.value(feat, o["state"], o["priv"])
+            self.actions[step], self.teacher[step] = action, torch.as_tensor(is_teacher)
+            next_obs, reward, term, trunc, info = envs.step(action.clamp(-1, 1).numpy())
+            done = term | trunc
+            self.rewards[step] = torch.as_tensor(reward, dtype=torch.float32)
+            next_done = torch.as_tensor(done, dtype=torch.float32)
+            next_visible = torch.as_tensor(np.asarray(info.get("dice_visible", np.ones(N, bool)), bool))
+            ret_acc += reward
+            len_acc += 1
+            for i, fi in zip(np.flatnonzero(done), final_infos(info, done)):
+                if not is_teacher[i]:
+                    eps.returns.append(ret_acc[i])
+                    eps.lengths.append(len_acc[i])
+                    eps.successes.append(bool(fi.get("success", False)))
+                if adr is not None and fi.get("adr_param"):
+                    adr.report({"param": fi["adr_param"], "side": fi["adr_side"]}, float(fi.get("success", 0)))
+                ret_acc[i], len_acc[i] = 0, 0
+                is_teacher[i] = rng.random() < cfg.disturbance_prob
+        return next_obs, next_done, eps
+
+    def flat(self, advantages: torch.Tensor, returns: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The rollout as one batch [T * N, ...] with what the update needs."""
+        b = {k: v.reshape((-1,) + v.shape[2:]) for k, v in self.obs.items()}
+        b.update(visible=self.visible.reshape(-1), actions=self.actions.reshape(-1, self.actions.shape[-1]),
+                 logprobs=self.logprobs.reshape(-1), advantages=advantages.reshape(-1), returns=returns.reshape(-1),
+                 values=self.values.reshape(-1), learner=~self.teacher.reshape(-1))
+        return b
+
+
+def bootstrap_value(agent: ActorCritic, next_obs: dict) -> torch.Tensor:
+    with torch.no_grad():
+        o = to_torch(next_obs)
+        return agent.value(agent.features(image_input(o)), o["state"], o["priv"])
+
+
+def timed(fn, *args, **kwargs):
+    t0 = time.time()
+    out = fn(*args, **kwargs)
+    return out, time.time() - t0
