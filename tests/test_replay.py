@@ -272,3 +272,11 @@ def test_one_damaged_chunk_loses_only_its_frames(bundle, tmp_path, damage):
         assert f["skipped"][0]["messages"] == 80 - t["frames"] == t["failed_frames"] > 0
         if damage == "crc":
             assert "CRC" in f["skipped"][0]["reason"]
+
+
+def test_could_not_decode_names_the_reason(bundle, tmp_path):
+    """Every frame of the only topic fails: the one line says why, and how many."""
+    log = mf.write_ros2(tmp_path / "c.mcap", {"/cam/image": ("raw", "rgb8")}, frames=3, corrupt={0, 1, 2},
+                        camera_info=False)
+    line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o")))
+    assert "no frame could be decoded (3 x ValueError: rgb8 image 64x48" in line, line

@@ -71,13 +71,15 @@ def stamp_ns(msg) -> int | None:
 
 
 def decode_raw(msg) -> Decoded:
-    enc = str(field(msg, "encoding", ""))
+    enc = str(field(msg, "encoding", "")).strip()  # writers that pad the field (" rgb8 ") mean the same
     h, w = int(field(msg, "height", 0)), int(field(msg, "width", 0))
     step = int(field(msg, "step", 0) or 0)
     big = bool(field(msg, "is_bigendian", 0))
     data = raw_bytes(msg)
     if h <= 0 or w <= 0:
         raise ValueError(f"image has size {w}x{h}")
+    if not data:
+        raise ValueError("empty data")
     e = enc.lower()
 
     def rows(bpp: int, dtype=np.uint8, ch: int = 1) -> np.ndarray:

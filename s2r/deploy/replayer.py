@@ -51,9 +51,13 @@ class TopicAccumulators:
     color: ColorStats = field(default_factory=ColorStats)
     depth: list = field(default_factory=list)
     samples: list = field(default_factory=list)  # (original, adapted, scale) for figures
+    reasons: dict = field(default_factory=dict)
+    """why frames failed: reason -> count"""
 
     def fail(self, e: Exception) -> None:
         self.failed_frames += 1
+        why = f"{type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''}"
+        self.reasons[why] = self.reasons.get(why, 0) + 1
         if len(self.errors) < 5:
             self.errors.append(f"{type(e).__name__}: {e}")
 
@@ -194,10 +198,9 @@ class Replayer:
                 writer.copy(path, m)
             bar.update(1)
             if not ok:
-                if isinstance(m.msg, Exception):
-                    ts.acc.fail(m.msg)
-                else:
-                    ts.acc.failed_frames += 1
+                enc = getattr(m.channel, "message_encoding", "?")
+                ts.acc.fail(m.msg if isinstance(m.msg, Exception) else
+                            LookupError(f"no decoder for {enc!r} messages of schema {m.schema!r}"))
                 continue
             info = intr.get(ts.settings.info_topic) if ts.settings.info_topic else None
             ts.pending.append((m, info, stamp_ns(m.msg) or m.log_time))
@@ -223,6 +226,8 @@ class Replayer:
                 ts = states.get(sc.channel_topics.get(cid))
                 if ts is not None and n:
                     ts.acc.failed_frames += n
+                    why = f"damaged chunk ({d['reason'].split(':')[0]})"
+                    ts.acc.reasons[why] = ts.acc.reasons.get(why, 0) + n
                     if len(ts.acc.errors) < 5:
                         ts.acc.errors.append(f"{n} messages in a damaged chunk at bytes {d['start']}-{d['end']} "
                                              f"({d['reason']})")
@@ -250,8 +255,11 @@ class Replayer:
                                 valid_fraction=float(np.mean([d[1] for d in acc.depth])) if acc.depth else None,
                                 note="depth stream: the policy takes RGB, so depth is reported, not evaluated")
             return rep
+        rep["failure_reasons"] = acc.reasons or None
         if acc.frames == 0:
-            return {**rep, "error": "no frame could be decoded"}
+            top = sorted(acc.reasons.items(), key=lambda kv: -kv[1])[:2]
+            why = "; ".join(f"{n} x {r}" for r, n in top) if top else "the topic has no messages"
+            return {**rep, "error": f"no frame could be decoded ({why})"}
         F, A = np.concatenate(acc.feats), np.concatenate(acc.actions)
         ood = self.ood(F)
         names = self.meta["action"]["layout"]
