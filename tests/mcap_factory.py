@@ -206,3 +206,39 @@ def write_foxglove_json(path: Path, frames: int = 3) -> Path:
             wr.add_message(cr, log_time=t, data=json.dumps(r).encode(), publish_time=t)
         wr.finish()
     return path
+
+
+ROS1_IMAGE = """std_msgs/Header header
+uint32 height
+uint32 width
+string encoding
+uint8 is_bigendian
+uint32 step
+uint8[] data
+================================================================================
+MSG: std_msgs/Header
+uint32 seq
+time stamp
+string frame_id
+"""
+
+
+def write_ros1(path: Path, frames: int = 3, size=(48, 64)) -> Path:
+    """A ROS 1-profile MCAP (ros1msg schemas, ROS 1 serialization), as `mcap convert` writes from a .bag."""
+    from mcap_ros1._vendor.genpy.dynamic import generate_dynamic
+    from mcap_ros1.writer import Writer
+
+    classes = generate_dynamic("sensor_msgs/Image", ROS1_IMAGE)
+    Image, Header = classes["sensor_msgs/Image"], classes["std_msgs/Header"]
+    h, w = size
+    with open(path, "wb") as f:
+        wr = Writer(f)
+        for i in range(frames):
+            data, step = encode_raw(test_image(h, w, i), "rgb8")
+            m = Image(header=Header(seq=i, frame_id="camera"), height=h, width=w, encoding="rgb8", is_bigendian=0,
+                      step=step, data=data)
+            t = T0 + i * 100_000_000
+            m.header.stamp.secs, m.header.stamp.nsecs = t // 10**9, t % 10**9
+            wr.write_message("/camera/image_raw", m, log_time=t, publish_time=t)
+        wr.finish()
+    return path

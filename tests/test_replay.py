@@ -280,3 +280,14 @@ def test_could_not_decode_names_the_reason(bundle, tmp_path):
                         camera_info=False)
     line = one_line_error(run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o")))
     assert "no frame could be decoded (3 x ValueError: rgb8 image 64x48" in line, line
+
+
+def test_ros1_profile_mcap_decodes(bundle, tmp_path):
+    """What `mcap convert` makes of a ROS 1 bag (ros1msg schemas) decodes to the right pixels and stamps."""
+    log = mf.write_ros1(tmp_path / "ros1.mcap", frames=3)
+    frames = decoded_frames(log, "/camera/image_raw")
+    assert len(frames) == 3 and np.array_equal(frames[1].image, mf.test_image(48, 64, 1))
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
+    assert t["frames"] == 3 and t["failed_frames"] == 0 and t["encoding"] == "rgb8"

@@ -64,8 +64,8 @@ def stamp_ns(msg) -> int | None:
     t = field(h, "stamp") if h is not None else field(msg, "timestamp")
     if t is None:
         return None
-    sec = field(t, "sec", field(t, "seconds", 0)) or 0
-    nsec = field(t, "nanosec", field(t, "nanos", field(t, "nsec", 0))) or 0
+    sec = field(t, "sec", field(t, "seconds", field(t, "secs", 0))) or 0  # ROS 2 / Foxglove / ROS 1
+    nsec = field(t, "nanosec", field(t, "nanos", field(t, "nsec", field(t, "nsecs", 0)))) or 0
     total = int(sec) * 1_000_000_000 + int(nsec)
     return total if total > 0 else None
 

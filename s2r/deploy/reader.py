@@ -2,7 +2,7 @@
 
 The reader goes through the file once, chunk by chunk (zstd / lz4 as the file says), decoding messages with the
 schema stored in the file (ROS 2 ``ros2msg`` via mcap-ros2-support, protobuf via the file's FileDescriptorSet,
-JSON). Damage loses only what is damaged: a chunk that fails to decompress or its CRC is skipped (its messages,
+JSON, ROS 1 ``ros1msg`` via mcap-ros1-support). Damage loses only what is damaged: a chunk that fails to decompress or its CRC is skipped (its messages,
 counted from the message index that follows it, are reported); a record whose length field is corrupt throws
 the stream off, and reading resumes at the next chunk the file's chunk index (summary) knows of. Every skipped
 byte range is reported in ``LogScan.skipped``. A file cut short is read up to the cut and flagged ``truncated``.
@@ -73,7 +73,14 @@ def _factories():
     from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
     from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
-    return [Ros2DecoderFactory(), ProtobufDecoderFactory(), _json_decoder_factory()]
+    factories = [Ros2DecoderFactory(), ProtobufDecoderFactory(), _json_decoder_factory()]
+    try:  # ROS 1-profile MCAP (what the mcap CLI writes from a .bag): ros1msg schemas
+        from mcap_ros1.decoder import DecoderFactory as Ros1DecoderFactory
+
+        factories.append(Ros1DecoderFactory())
+    except ImportError:
+        pass
+    return factories
 
 
 def classify(schema: str) -> str:
