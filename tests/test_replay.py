@@ -291,3 +291,17 @@ def test_ros1_profile_mcap_decodes(bundle, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
     assert t["frames"] == 3 and t["failed_frames"] == 0 and t["encoding"] == "rgb8"
+
+
+def test_the_only_calibration_pairs_with_an_image_in_another_namespace(bundle, tmp_path):
+    """rerun's layout: /image beside /camera_info (no shared namespace): the log's only calibration is used."""
+    from s2r.deploy.reader import info_topic_for
+
+    assert info_topic_for("/image", ["/camera_info"]) == "/camera_info"
+    assert info_topic_for("/cam/a/image", ["/cam/a/camera_info", "/cam/b/camera_info"]) == "/cam/a/camera_info"
+    assert info_topic_for("/image", ["/x/camera_info", "/y/camera_info"]) is None
+    log = mf.write_ros2(tmp_path / "rr.mcap", {"/image": ("raw", "rgb8")}, frames=2)
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
+    assert t["camera_info"] == "/camera_info" and "no CameraInfo" not in t["crop"]["note"]

@@ -237,7 +237,8 @@ def camera_info(msg) -> Optional[dict]:
 
 
 def info_topic_for(image_topic: str, info_topics: list[str]) -> Optional[str]:
-    """The CameraInfo topic of an image topic: the one sharing the longest namespace prefix."""
+    """The CameraInfo topic of an image topic: the one sharing the longest namespace prefix, else the log's only
+    calibration."""
     parts = image_topic.strip("/").split("/")
     best, best_len = None, 0
     for t in info_topics:
@@ -247,6 +248,8 @@ def info_topic_for(image_topic: str, info_topics: list[str]) -> Optional[str]:
             n += 1
         if n > best_len:
             best, best_len = t, n
+    if best is None and len(info_topics) == 1:  # rerun's /image + /camera_info: the log's only calibration
+        best = info_topics[0]
     return best
 
 
