@@ -71,7 +71,7 @@ def frames_figure(samples, plan, sim_frames: np.ndarray, path: Path, topic: str)
 
 def grad_cam(module, images: torch.Tensor, state: torch.Tensor, priv: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
     """Grad-CAM at the encoder's last feature maps, for the actor (translation magnitude) and the critic (value)."""
-    with torch.enable_grad():
+    with torch.enable_grad(), torch.jit.optimized_execution(False):
         maps = module.feature_maps(images).detach().requires_grad_(True)
         a = module.head(maps, state)
         g_actor, = torch.autograd.grad(a[:, :3].norm(dim=1).sum(), maps)

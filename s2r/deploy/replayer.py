@@ -144,7 +144,9 @@ class Replayer:
 
     def _run_policy(self, acc: TopicAccumulators, imgs: np.ndarray, times: list) -> list:
         batch = torch.from_numpy(imgs)
-        with torch.no_grad():
+        # the plain interpreter: the profiling executor's first calls (per batch shape) cost more than a replay's
+        # whole inference on a short log
+        with torch.no_grad(), torch.jit.optimized_execution(False):
             feats = self.p.module.features(batch).numpy()
             acts = self.p.module(batch, self.state.expand(len(imgs), -1)).numpy()
         acc.feats.append(feats)
