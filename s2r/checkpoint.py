@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from s2r.config import EnvConfig, _flat_env, from_dict
+from s2r.config import EnvConfig, from_dict, saved_env
 from s2r.io import write_bytes
 from s2r.models import ActorCritic, ModelConfig, build_agent
 
@@ -58,7 +58,7 @@ def load_checkpoint(path: Path) -> dict:
 def configs_of(ckpt: dict) -> tuple[EnvConfig, ModelConfig]:
     """The env and network a checkpoint was trained with (nested configs, or the flat ones of older runs)."""
     c = ckpt["config"]
-    env = from_dict(EnvConfig, c["env"] if isinstance(c.get("env"), dict) else _flat_env(c))
+    env = from_dict(EnvConfig, saved_env(c))
     model = from_dict(ModelConfig, c["model"] if isinstance(c.get("model"), dict) else c)
     return env, model
 

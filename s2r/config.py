@@ -5,7 +5,7 @@ parses them before anything heavy loads.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, is_dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional
 
@@ -63,26 +63,19 @@ def to_dict(cfg) -> dict:
 
 
 def from_dict(cls, d: dict[str, Any]):
-    """The config ``cls`` from ``to_dict``'s output, ignoring unknown keys. Checkpoints written before the env's
-    settings were nested (flat ``profile``, ``use_depth`` ...) read into the nested ``env`` config."""
-    d = dict(d)
-    kw = {}
-    for f in fields(cls):
-        t = f.type if not isinstance(f.type, str) else None
-        nested = f.name == "env" or (t is not None and is_dataclass(t))
-        if nested:
-            sub = d.get(f.name) if isinstance(d.get(f.name), dict) else _flat_env(d)
-            kw[f.name] = from_dict(EnvConfig, sub)
-        elif f.name in d:
-            kw[f.name] = d[f.name]
-    return cls(**kw)
+    """The flat config ``cls`` from a dict, ignoring unknown keys."""
+    return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
 
 
-def _flat_env(d: dict) -> dict:
-    env = {k: d[k] for k in (f.name for f in fields(EnvConfig)) if k in d}
-    if d.get("use_depth"):
+def saved_env(config: dict) -> dict:
+    """The env settings of a saved run config: its nested ``env``, or (runs written before the env's settings
+    were nested) the flat ``profile``, ``use_depth``, ... keys."""
+    if isinstance(config.get("env"), dict):
+        return config["env"]
+    env = {k: config[k] for k in (f.name for f in fields(EnvConfig)) if k in config}
+    if config.get("use_depth"):
         env["obs_mode"] = "rgbd"
     return env
 
 
-__all__ = ["EnvConfig", "EnvFlags", "from_dict", "to_dict"]
+__all__ = ["EnvConfig", "EnvFlags", "from_dict", "saved_env", "to_dict"]

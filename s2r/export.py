@@ -13,7 +13,7 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Tuple
 
 import numpy as np
 import torch
@@ -80,8 +80,17 @@ class DeployPolicy(nn.Module):
     def normalized(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Deterministic action in [-1, 1] per dimension (what the simulator's controller takes), inside the
         workspace (floor, reach) from the state's tcp position; the gripper is +1 (open) or -1 (close)."""
-        a = decide(self.head(self.feature_maps(image), state))
+        return self._normalized_from_maps(self.feature_maps(image), state)
+
+    def _normalized_from_maps(self, maps: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        a = decide(self.head(maps, state))
         return keep_in_workspace(a, state[:, self.tcp_x:self.tcp_x + 3], self.pos_bound, self.floor_z, self.reach)
+
+    @torch.jit.export
+    def features_and_action(self, image: torch.Tensor, state: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """features() and forward() from one pass of the encoder (what replay needs per frame)."""
+        maps = self.feature_maps(image)
+        return self.encoder.pool(maps), self.to_controller(self._normalized_from_maps(maps, state))
 
     def to_controller(self, a: torch.Tensor) -> torch.Tensor:
         rot = a[:, 3:6]
@@ -174,8 +183,9 @@ def sim_reference(agent: ActorCritic, env: EnvConfig, episodes: int, seed: int, 
         while done_eps < episodes:
             o = to_torch(obs)
             img = image_input(o)
-            feats.append(agent.features(img).numpy())
-            a = agent(img, o["state"])
+            feat = agent.features(img)
+            feats.append(feat.numpy())
+            a = decide(agent.actor_mean(feat, o["state"]))  # agent(img, state), the encoder run once
             actions.append(a.numpy())
             privs.append(o["priv"].numpy())
             states.append(o["state"].numpy())

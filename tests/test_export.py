@@ -50,6 +50,8 @@ def test_torchscript_equals_eager_on_many_frames(bundle):
         assert torch.allclose(agent.features(img), p.module.features(img), atol=1e-5)
         scale = torch.tensor(p.meta["action"]["scale_from_normalized"])
         ctrl = p.module(img, state)
+        both = p.module.features_and_action(img, state)  # replay's one-pass method
+        assert torch.allclose(both[0], p.module.features(img), atol=1e-6) and torch.allclose(both[1], ctrl, atol=1e-6)
         rot = eager[:, 3:6] / eager[:, 3:6].norm(dim=1, keepdim=True).clamp(min=1)
         assert torch.allclose(ctrl, torch.cat([eager[:, :3], rot, eager[:, 6:]], 1) * scale, atol=1e-5)
     import onnxruntime as ort

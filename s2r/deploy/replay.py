@@ -73,7 +73,7 @@ def run(cfg: ReplayConfig) -> dict:
     import torch
 
     from .bundle import BundleError, load_policy
-    from .reader import LogError, check_file
+    from .reader import LogError
     from .replayer import OutputLog, Replayer
 
     torch.set_num_threads(cfg.torch_threads)
@@ -91,8 +91,7 @@ def run(cfg: ReplayConfig) -> dict:
     try:
         for f in files:
             try:
-                check_file(f)
-                rep = rp.run_file(f, out, writer)
+                rep = rp.run_file(f, out, writer)  # scan() checks the file first
                 files_out.append(rep)
                 unsupported = [t for t in rep["topics"] if t.get("error") and t["frames"] == 0]
                 if len(files) == 1 and rep["topics"] and len(unsupported) == len(rep["topics"]):

@@ -147,8 +147,8 @@ class Replayer:
         # the plain interpreter: the profiling executor's first calls (per batch shape) cost more than a replay's
         # whole inference on a short log
         with torch.no_grad(), torch.jit.optimized_execution(False):
-            feats = self.p.module.features(batch).numpy()
-            acts = self.p.module(batch, self.state.expand(len(imgs), -1)).numpy()
+            feats, acts = self.p.module.features_and_action(batch, self.state.expand(len(imgs), -1))
+        feats, acts = feats.numpy(), acts.numpy()
         acc.feats.append(feats)
         acc.actions.append(acts)
         acc.color.update(imgs[..., :3])

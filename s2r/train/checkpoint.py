@@ -43,6 +43,13 @@ class Checkpoints:
         self.dir, self.cfg, self.t_start = Path(run_dir) / "checkpoints", cfg, t_start
         self.latest = self.dir / "latest.pt"
         self.bc = self.dir / "bc.pt"
+        self._resume_ckpt: Optional[dict] = None
+
+    def resume_checkpoint(self) -> dict:
+        """The resume point's contents, read once (prepare checks it, resume loads it)."""
+        if self._resume_ckpt is None:
+            self._resume_ckpt = load_checkpoint(self.resume_point())
+        return self._resume_ckpt
 
     def resume_point(self) -> Optional[Path]:
         """The checkpoint a resumed run continues from: the last PPO one, else the cloned policy (a run killed
@@ -61,7 +68,7 @@ class Checkpoints:
     def resume(self, ln, envs) -> Progress:
         """Load the resume point into the learner and return where the run stood."""
         path = self.resume_point()
-        ckpt = load_checkpoint(path)
+        ckpt = self.resume_checkpoint()
         ln.agent.load_state_dict(ckpt.get("online", ckpt["model"]))
         ln.policy.load_state_dict(ckpt["model"])
         ln.optimizer.load_state_dict(ckpt["optimizer"])
@@ -94,18 +101,18 @@ def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
     if cfg.num_envs < 1 or cfg.total_steps < 1:
         raise UserError("--num-envs and --total-steps must be at least 1")
     if cfg.resume and point is not None:
-        check_resumable(load_checkpoint(point)["config"], cfg)
+        check_resumable(ckpts.resume_checkpoint()["config"], cfg)
     elif cfg.resume:
         print(f"resuming {run_dir} after its demonstrations (demos.npz): behaviour cloning starts again")
 
 
 def check_resumable(saved: dict, cfg: TrainConfig) -> None:
-    from s2r.config import _flat_env
+    from s2r.config import saved_env
 
     now = to_dict(cfg)
-    saved_env = saved["env"] if isinstance(saved.get("env"), dict) else _flat_env(saved)
+    env = saved_env(saved)
     pairs = [(k, saved.get(k), now[k]) for k in RESUME_KEYS]
-    pairs += [(k, saved_env.get(k), now["env"][k]) for k in RESUME_ENV_KEYS]
+    pairs += [(k, env.get(k), now["env"][k]) for k in RESUME_ENV_KEYS]
     for k, was, is_ in pairs:
         if was != is_:
             raise UserError(f"--resume: --{k.replace('_', '-')} {is_} differs from the run's {was}")

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Optional
 
-from s2r.config import EnvConfig, EnvFlags, Flat, from_dict, to_dict
+from s2r.config import EnvConfig, EnvFlags, Flat, to_dict
 from s2r.models import ModelConfig
 
 ModelFlags = Annotated[ModelConfig, Flat] if Flat is not None else ModelConfig
@@ -116,4 +116,4 @@ class TrainConfig:
     tensorboard: bool = True
 
 
-__all__ = ["TrainConfig", "from_dict", "to_dict", "field"]
+__all__ = ["TrainConfig", "to_dict", "field"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -122,9 +121,3 @@ def bootstrap_value(agent: ActorCritic, next_obs: dict) -> torch.Tensor:
     with torch.no_grad():
         o = to_torch(next_obs)
         return agent.value(agent.features(image_input(o)), o["state"], o["priv"])
-
-
-def timed(fn, *args, **kwargs):
-    t0 = time.time()
-    out = fn(*args, **kwargs)
-    return out, time.time() - t0
