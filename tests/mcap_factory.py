@@ -37,9 +37,7 @@ def encode_raw(img: np.ndarray, encoding: str) -> tuple[bytes, int]:
         out = np.dstack([img[..., ::-1], np.full(img.shape[:2], 255, np.uint8)])
     elif e == "mono8":
         out = grey
-    elif e == "mono16":
-        out = grey.astype(np.uint16) * 257
-    elif e == "16uc1":
+    elif e in ("16uc1", "mono16"):  # mono16 is a depth camera's image in mm (realsense, ros2 image_pipeline)
         out = (grey.astype(np.uint16) * 10 + 300)  # mm
     elif e == "32fc1":
         out = grey.astype(np.float32) / 100 + 0.3  # m
@@ -77,7 +75,7 @@ def encode_compressed(img: np.ndarray, fmt: str) -> bytes:
         depth = grey.astype(np.uint16) * 10 + 300
         ok, png = cv2.imencode(".png", depth)
         return struct.pack("<iff", 0, 0.0, 0.0) + png.tobytes()
-    if f.startswith("16uc1"):
+    if f.startswith(("16uc1", "mono16")):
         ok, png = cv2.imencode(".png", grey.astype(np.uint16) * 10 + 300)
         return png.tobytes()
     if f.startswith("mono8"):
@@ -90,8 +88,11 @@ def encode_compressed(img: np.ndarray, fmt: str) -> bytes:
 
 def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, size=(48, 64),
                camera_info: bool = True, corrupt: set[int] = frozenset(), compression: str = "zstd",
-               extra_joint_states: bool = False, chunk_size: int = 1024 * 1024, enable_crcs: bool = True) -> Path:
-    """topics: name -> ("raw", encoding) | ("compressed", format). Returns the path."""
+               extra_joint_states: bool = False, chunk_size: int = 1024 * 1024, enable_crcs: bool = True,
+               calibrations: dict | None = None) -> Path:
+    """topics: name -> ("raw", encoding) | ("compressed", format). Returns the path. ``calibrations``: image topic
+    -> (calibration topic, frame_id, (height, width) it states, fx) in place of <namespace>/camera_info (fx 0: an
+    all-zero K); the image then carries that frame_id."""
     from mcap_ros2.writer import Writer
 
     h, w = size
@@ -102,13 +103,15 @@ def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, 
             t = T0 + i * 100_000_000
             img = test_image(h, w, i)
             for topic, (kind, enc) in topics.items():
-                hd = header(t, "camera")
+                info, fid, (ih, iw), fx = (calibrations or {}).get(
+                    topic, (topic.rsplit("/", 1)[0] + "/camera_info", "camera", (h, w), 60.0))
+                hd = header(t, fid)
                 if camera_info:
-                    info = topic.rsplit("/", 1)[0] + "/camera_info"
                     wr.write_message(info, sch["sensor_msgs/msg/CameraInfo"], {
-                        "header": hd, "height": h, "width": w, "distortion_model": "plumb_bob", "d": [0.0] * 5,
-                        "k": [60.0, 0, w / 2, 0, 60.0, h / 2, 0, 0, 1], "r": [1.0, 0, 0, 0, 1, 0, 0, 0, 1],
-                        "p": [60.0, 0, w / 2, 0, 0, 60.0, h / 2, 0, 0, 0, 1, 0], "binning_x": 0, "binning_y": 0,
+                        "header": hd, "height": ih, "width": iw, "distortion_model": "plumb_bob", "d": [0.0] * 5,
+                        "k": [fx, 0, iw / 2 if fx else 0, 0, fx, ih / 2 if fx else 0, 0, 0, 1 if fx else 0],
+                        "r": [1.0, 0, 0, 0, 1, 0, 0, 0, 1],
+                        "p": [fx, 0, iw / 2, 0, 0, fx, ih / 2, 0, 0, 0, 1, 0], "binning_x": 0, "binning_y": 0,
                         "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
                         log_time=t, publish_time=t)
                 if kind == "raw":

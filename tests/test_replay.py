@@ -1,20 +1,22 @@
 """MCAP replay on logs the tests write themselves (every encoding), on the shared real logs, and on bad input."""
 
 import json
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
 
 import mcap_factory as mf
-from conftest import run_cli
+from conftest import ROOT, run_cli
 from s2r.deploy.decode import decode
 from s2r.deploy.reader import iter_messages, scan
 
 RAW = ["rgb8", "bgr8", "rgba8", "bgra8", "mono8", "mono16", "16UC1", "32FC1", "bayer_rggb8", "bayer_bggr8",
        "bayer_gbrg8", "bayer_grbg8", "yuv422", "yuv422_yuy2"]
 COMPRESSED = ["jpeg", "png", "rgb8; jpeg compressed bgr8", "bgr8; png compressed bgr8", "mono8; jpeg compressed ",
-              "16UC1; png compressed", "16UC1; compressedDepth"]
+              "16UC1; png compressed", "mono16; png compressed", "16UC1; compressedDepth"]
 
 
 def decoded_frames(path, topic):
@@ -39,6 +41,7 @@ def test_every_encoding_decodes_to_the_right_pixels(tmp_path, kind, enc):
     elif d.kind == "mono":
         assert np.abs(d.image[..., 0].astype(int) - grey).mean() < (4 if lossy else 1.01)
     else:
+        assert d.kind == "depth" and ("16" in enc or "32FC1" in enc), enc  # mono16 is depth in mm, like 16UC1
         expect = (grey.astype(np.float32) * 10 + 300) / 1000 if enc != "32FC1" else grey / 100 + 0.3
         assert np.allclose(d.image[..., 0], expect, atol=1e-3), enc
 
@@ -241,6 +244,19 @@ def _chunks(path):
         return sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
 
 
+def _without_summary(path):
+    """The same log with its summary section cut away (a valid MCAP whose footer points at no summary): what a
+    streaming writer that never indexes leaves."""
+    import struct
+
+    b = path.read_bytes()
+    footer = b[-8 - 29:-8]
+    assert footer[0] == 0x02
+    (summary_start,) = struct.unpack_from("<Q", footer, 9)
+    path.write_bytes(b[:summary_start] + b"\x02" + struct.pack("<QQQI", 20, 0, 0, 0) + b[-8:])
+    return path
+
+
 def _damage(path, out, offset: int, data: bytes):
     b = bytearray(path.read_bytes())
     b[offset:offset + len(data)] = data
@@ -248,17 +264,19 @@ def _damage(path, out, offset: int, data: bytes):
     return out
 
 
-@pytest.mark.parametrize("damage", ["zstd", "crc", "length"])
+@pytest.mark.parametrize("damage", ["zstd", "crc", "length", "length, no summary"])
 def test_one_damaged_chunk_loses_only_its_frames(bundle, tmp_path, damage):
     """80 frames in ~40 chunks, one chunk in the middle damaged (its zstd data, a byte under its CRC, or its
-    record length): at least 95% of the frames are reported, the skipped range is named, the lost frames are
-    counted as failed."""
+    record length, in a log with a chunk index or without a summary): at least 95% of the frames are reported,
+    the skipped range is named, the lost frames are counted as failed."""
     log = mf.write_ros2(tmp_path / "full.mcap", {"/cam/image": ("raw", "rgb8")}, frames=80, camera_info=False,
                         compression="" if damage == "crc" else "zstd", chunk_size=12_000)
     chunks = _chunks(log)
     assert len(chunks) >= 30
     c = chunks[len(chunks) // 2]
-    if damage == "length":  # the record's length field: the stream breaks, the chunk index says where to go on
+    if damage == "length, no summary":  # no chunk index: the next chunk is found by scanning for its record
+        log = _without_summary(log)
+    if damage.startswith("length"):  # the record's length field: the stream breaks, the chunk index says where to go on
         bad = _damage(log, tmp_path / "bad.mcap", c.chunk_start_offset + 1, (2**40).to_bytes(8, "little"))
     else:  # bytes in the middle of the chunk's data
         bad = _damage(log, tmp_path / "bad.mcap", c.chunk_start_offset + c.chunk_length // 2, b"\x13\x37" * 8)
@@ -268,7 +286,7 @@ def test_one_damaged_chunk_loses_only_its_frames(bundle, tmp_path, damage):
     (t,) = f["topics"]
     assert t["frames"] >= 76 and not f["truncated"], (t["frames"], f)
     assert len(f["skipped"]) == 1 and f["skipped"][0]["start"] == c.chunk_start_offset, f["skipped"]
-    if damage != "length":
+    if not damage.startswith("length"):
         assert f["skipped"][0]["messages"] == 80 - t["frames"] == t["failed_frames"] > 0
         if damage == "crc":
             assert "CRC" in f["skipped"][0]["reason"]
@@ -293,15 +311,88 @@ def test_ros1_profile_mcap_decodes(bundle, tmp_path):
     assert t["frames"] == 3 and t["failed_frames"] == 0 and t["encoding"] == "rgb8"
 
 
-def test_the_only_calibration_pairs_with_an_image_in_another_namespace(bundle, tmp_path):
-    """rerun's layout: /image beside /camera_info (no shared namespace): the log's only calibration is used."""
-    from s2r.deploy.reader import info_topic_for
+def test_calibrations_pair_by_namespace_frame_id_or_as_the_only_one_and_a_mismatch_is_said(bundle, tmp_path):
+    """rerun's /image + /camera_info (the log's only calibration), a two-camera rig whose calibrations live under
+    /calib (paired by frame_id), a calibration for twice the frames' resolution, and an all-zero K."""
+    from s2r.deploy.reader import info_topic_for, pair_calibration
 
-    assert info_topic_for("/image", ["/camera_info"]) == "/camera_info"
     assert info_topic_for("/cam/a/image", ["/cam/a/camera_info", "/cam/b/camera_info"]) == "/cam/a/camera_info"
     assert info_topic_for("/image", ["/x/camera_info", "/y/camera_info"]) is None
-    log = mf.write_ros2(tmp_path / "rr.mcap", {"/image": ("raw", "rgb8")}, frames=2)
-    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"))
-    assert r.returncode == 0, r.stderr[-2000:]
-    (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
-    assert t["camera_info"] == "/camera_info" and "no CameraInfo" not in t["crop"]["note"]
+    assert pair_calibration("", {}, ["/camera_info"]) == ("/camera_info", "the log's only calibration")
+
+    def topics(log):
+        r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / log.stem),
+                    "--no-figures")
+        assert r.returncode == 0, r.stderr[-2000:]
+        rep = json.loads((tmp_path / log.stem / "report.json").read_text())["files"][0]["topics"]
+        return {t["topic"]: t for t in rep}
+
+    t = topics(mf.write_ros2(tmp_path / "rr.mcap", {"/image": ("raw", "rgb8")}, frames=2))["/image"]
+    assert t["camera_info"] == "/camera_info" and "paired by" in t["calibration"]
+    rig = {"/left/image": ("raw", "rgb8"), "/right/image": ("raw", "rgb8")}
+    cal = {"/left/image": ("/calib/a", "left_optical", (48, 64), 60.0),
+           "/right/image": ("/calib/b", "right_optical", (96, 128), 120.0)}
+    by = topics(mf.write_ros2(tmp_path / "rig.mcap", rig, frames=2, calibrations=cal))
+    assert by["/left/image"]["camera_info"] == "/calib/a" and "frame_id" in by["/left/image"]["calibration"]
+    assert by["/left/image"]["crop"]["calibration_mismatch"] is None
+    right = by["/right/image"]
+    assert right["camera_info"] == "/calib/b" and "128x96, the frames are 64x48" in right["calibration"]
+    assert "128x96" in right["crop"]["calibration_mismatch"]
+    zero = {"/cam/image": ("/cam/camera_info", "camera", (48, 64), 0.0)}
+    t = topics(mf.write_ros2(tmp_path / "zero.mcap", {"/cam/image": ("raw", "rgb8")}, frames=2, calibrations=zero))
+    assert t["/cam/image"]["camera_info"] is None and "uncalibrated (K all zero)" in t["/cam/image"]["calibration"]
+    assert t["/cam/image"]["frames"] == 2
+
+
+_PEAK_RSS = ("import resource, subprocess, sys; r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
+             "print(r.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss // 1024); "
+             "print(r.stderr[-1500:], file=sys.stderr)")
+
+
+def _replay_peak_rss_mb(bundle, log, out) -> int:
+    """`s2r replay` in a fresh process, its peak RSS (MB) read from the kernel by a parent that has no other child."""
+    r = subprocess.run([sys.executable, "-c", _PEAK_RSS, sys.executable, "-m", "s2r", "replay", "--policy",
+                        str(bundle), "--mcap", str(log), "--out", str(out), "--no-figures"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=600)
+    rc, mb = r.stdout.split()
+    assert rc == "0", r.stderr
+    return int(mb)
+
+
+def _write_images(path, n: int, h: int, w: int, fmt: str):
+    """n frames of h x w: raw rgb8, or one JPEG repeated (what a camera's CompressedImage stream weighs)."""
+    from mcap_ros2.writer import Writer
+
+    from s2r.deploy.ros2msgs import SCHEMAS, header
+
+    yy, xx = np.indices((h, w))
+    img = np.dstack([(xx * 255 // w), (yy * 255 // h), ((xx + yy) % 256)]).astype(np.uint8)
+    with open(path, "wb") as f:
+        wr = Writer(f)
+        if fmt == "jpeg":
+            s = wr.register_msgdef("sensor_msgs/msg/CompressedImage", SCHEMAS["sensor_msgs/msg/CompressedImage"])
+            data = cv2.imencode(".jpg", img[..., ::-1])[1].tobytes()
+        else:
+            s = wr.register_msgdef("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])
+        for i in range(n):
+            t = mf.T0 + i * 33_000_000
+            msg = ({"header": header(t, "cam"), "format": "jpeg", "data": data} if fmt == "jpeg" else
+                   {"header": header(t, "cam"), "height": h, "width": w, "encoding": "rgb8", "is_bigendian": 0,
+                    "step": w * 3, "data": np.roll(img, i, axis=1).tobytes()})
+            wr.write_message("/cam/image", s, msg, log_time=t, publish_time=t)
+        wr.finish()
+    return path
+
+
+def test_memory_stays_bounded_for_an_8000x8000_frame_and_flat_over_long_1080p_logs(bundle, tmp_path):
+    """One 192 MB rgb8 frame, 1080p raw frames beyond a batch's byte bound, and 1080p JPEG logs of 100 and 1,000
+    frames: every peak under 1.5 GB, and the 1,000-frame log's peak that of the 100-frame one (flat over the log)."""
+    big = _replay_peak_rss_mb(bundle, _write_images(tmp_path / "big.mcap", 1, 8000, 8000, "raw"), tmp_path / "o1")
+    rep = json.loads((tmp_path / "o1" / "report.json").read_text())["files"][0]["topics"][0]
+    assert rep["frames"] == 1 and rep["failed_frames"] == 0
+    raw = _replay_peak_rss_mb(bundle, _write_images(tmp_path / "raw.mcap", 40, 1080, 1920, "raw"), tmp_path / "o2")
+    short, long_ = (_replay_peak_rss_mb(bundle, _write_images(tmp_path / f"j{n}.mcap", n, 1080, 1920, "jpeg"),
+                                        tmp_path / f"o{n}") for n in (100, 1000))
+    assert json.loads((tmp_path / "o1000" / "report.json").read_text())["files"][0]["topics"][0]["frames"] == 1000
+    assert max(big, raw, short, long_) < 1500, (big, raw, short, long_)
+    assert long_ - short < 64, (short, long_)

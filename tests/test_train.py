@@ -14,7 +14,7 @@ import torch
 from conftest import ROOT, run_cli
 from s2r.train.losses import clipped_surrogate, compute_gae
 
-TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--bc-epochs", "1",
+TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--demo-chunk", "1", "--bc-epochs", "1",
         "--eval-episodes", "2", "--eval-every", "2", "--checkpoint-every", "1", "--no-tensorboard"]
 
 
@@ -134,45 +134,6 @@ def test_same_seed_same_first_update(tiny_runs):
         assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), k
 
 
-def test_resume_after_kill9_completes_the_budget_without_repeats(tmp_path):
-    d = tmp_path / "run"
-    args = [sys.executable, "-m", "s2r", "train", "--run-dir", str(d), "--seed", "1", *TINY]
-    args[args.index("96")] = "160"
-    p = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    ckpt = d / "checkpoints" / "latest.pt"
-    t0 = time.time()
-    try:
-        while time.time() - t0 < 300:
-            if ckpt.exists() and torch.load(ckpt, weights_only=False)["update"] >= 2:
-                break
-            if p.poll() is not None:
-                pytest.fail("the run ended before it could be killed")
-            time.sleep(0.5)
-        os.killpg(p.pid, signal.SIGKILL)  # the whole process group: learner and workers
-    finally:
-        p.wait(timeout=60)
-    killed_at = torch.load(ckpt, weights_only=False)["global_step"]
-    assert 0 < killed_at < 160
-    r = run_cli("train", "--run-dir", str(d), "--seed", "1", *[a for a in args[6:]], "--resume", timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    steps = [int(r["global_step"]) for r in read_metrics(d)]
-    assert steps == list(range(0, 161, 32)), steps
-    assert torch.load(ckpt, weights_only=False)["global_step"] == 160
-    assert len(list((d / "dagger").glob("*.npz"))) == 5  # the aggregate set's chunks, one per update
-    # exactly as the uninterrupted run: same losses in every row (weights, optimizer, RNG, aggregate set restored)
-    ref = tmp_path / "ref"
-    r = run_cli("train", "--run-dir", str(ref), *[a for a in args[6:]], timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    for a, b in zip(read_metrics(d)[1:], read_metrics(ref)[1:]):
-        for k in ("episode_return", "policy_loss", "value_loss", "bc_loss"):
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), (a["update"], k)
-    # ... and the same weights at the end: the trained ones and their moving average (the policy that is exported)
-    ca, cb = (torch.load(x / "checkpoints" / "latest.pt", weights_only=False) for x in (d, ref))
-    for key in ("model", "online"):
-        for name, w in ca[key].items():
-            assert torch.allclose(w, cb[key][name], atol=1e-5), (key, name)
-
-
 def test_train_refuses_bad_input_in_one_line(tmp_path):
     r = run_cli("train", "--run-dir", str(tmp_path / "r"), "--profile", "nosuch.yaml", "--total-steps", "10")
     assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
@@ -180,29 +141,67 @@ def test_train_refuses_bad_input_in_one_line(tmp_path):
     assert r.returncode == 2 and "holds no checkpoint" in r.stderr
 
 
-def test_resume_after_kill9_between_cloning_and_the_first_ppo_checkpoint(tmp_path, tiny_runs):
-    """Killed once bc.pt exists and before latest.pt: --resume starts PPO from the cloned policy (no second
-    collection, no second cloning) and ends as the uninterrupted run did."""
-    d = tmp_path / "run"
+WALL_CLOCK = {"wall_time", "sps", "rollout_sps", "eval_time"}
+
+
+def _run_until(args, log, until, what):
+    """Start ``s2r train`` and kill -9 its whole process group (learner and workers) once ``until()`` holds."""
+    with open(log, "a") as out:
+        p = subprocess.Popen(args, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        t0 = time.time()
+        try:
+            while time.time() - t0 < 300 and not until():
+                if p.poll() is not None:
+                    pytest.fail(f"the run ended before it could be killed {what}")
+                time.sleep(0.01)
+            os.killpg(p.pid, signal.SIGKILL)
+        finally:
+            p.wait(timeout=60)
+
+
+def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterrupted_run(tmp_path, tiny_runs):
+    """Killed three times (a demo chunk written, bc.pt before any PPO checkpoint, a PPO checkpoint before the
+    end), --resume continues each time from what was written and ends as the uninterrupted run did: the same
+    metrics row for row (wall-clock columns excepted) and the same weights."""
+    d, log = tmp_path / "run", tmp_path / "log.txt"
     args = [sys.executable, "-m", "s2r", "train", "--run-dir", str(d), "--seed", "3", *TINY]
-    p = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    chunk, demos = d / "demos" / "chunk_00001.npz", d / "demos.npz"
     bc, latest = d / "checkpoints" / "bc.pt", d / "checkpoints" / "latest.pt"
-    t0 = time.time()
-    try:
-        while time.time() - t0 < 300 and not bc.exists() and p.poll() is None:
-            time.sleep(0.02)
-        os.killpg(p.pid, signal.SIGKILL)
-    finally:
-        p.wait(timeout=60)
+
+    _run_until(args, log, chunk.exists, "during its demos")
+    assert chunk.exists() and not demos.exists(), "the kill missed the demos"
+    chunk0 = (d / "demos" / "chunk_00000.npz").stat().st_mtime
+    _run_until(args + ["--resume"], log, bc.exists, "after cloning")
+    assert "during its demonstrations: 2 of 4 chunks written" in log.read_text()
     assert bc.exists() and not latest.exists(), "the kill missed the window between bc.pt and latest.pt"
-    demos_mtime = (d / "demos.npz").stat().st_mtime
+    demos_mtime, bc_mtime = demos.stat().st_mtime, bc.stat().st_mtime
+
+    def mid_ppo():
+        try:
+            return latest.exists() and 1 <= torch.load(latest, weights_only=False)["update"] < 3
+        except Exception:  # noqa: BLE001  (the file being replaced as it is read)
+            return False
+
+    _run_until(args + ["--resume"], log, mid_ppo, "during PPO")
+    assert "from bc.pt at update 0" in log.read_text()
+    killed_at = torch.load(latest, weights_only=False)["update"]
     r = run_cli("train", "--run-dir", str(d), "--seed", "3", *TINY, "--resume", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "from bc.pt at update 0" in r.stdout
-    assert (d / "demos.npz").stat().st_mtime == demos_mtime
-    ref = read_metrics(tiny_runs[0])
-    got = read_metrics(d)
-    assert [x["global_step"] for x in got] == [x["global_step"] for x in ref]
-    for a, b in zip(got[1:], ref[1:]):
-        for k in ("episode_return", "policy_loss", "value_loss", "bc_loss", "success_rate"):
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), (a["update"], k)
+    assert f"from latest.pt at update {killed_at}" in r.stdout
+    # no phase ran twice: the demos and the cloned policy are the files the earlier runs wrote
+    assert demos.stat().st_mtime == demos_mtime and bc.stat().st_mtime == bc_mtime and chunk0 < demos_mtime
+    assert not (d / "demos").exists()  # the chunks are gone once demos.npz holds them
+    ref, got = read_metrics(tiny_runs[0]), read_metrics(d)
+    assert [x["global_step"] for x in got] == [x["global_step"] for x in ref] == ["0", "32", "64", "96"]
+    for a, b in zip(got, ref):
+        for k in set(a) - WALL_CLOCK:
+            if a[k] == "" or b[k] == "":
+                assert a[k] == b[k], (a["update"], k)
+            else:
+                # 1e-4: multithreaded reductions reorder sums; approx_kl (a difference of near-equal terms) shows it
+                assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-4, abs=1e-6), (a["update"], k)
+    assert len(list((d / "dagger").glob("*.npz"))) == 3  # the aggregate set's chunks, one per update
+    ca, cb = (torch.load(x / "checkpoints" / "latest.pt", weights_only=False) for x in (d, tiny_runs[0]))
+    for key in ("model", "online"):
+        for name, w in ca[key].items():
+            assert torch.allclose(w, cb[key][name], atol=1e-5), (key, name)

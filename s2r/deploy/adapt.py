@@ -20,18 +20,25 @@ class CropPlan:
     y1: float
     reduce: int
     note: str
+    mismatch: str = ""
+    """a calibration for another resolution than the frames', said (its intrinsics are scaled to the frames)"""
 
     def as_dict(self) -> dict:
         return dict(box=[round(self.x0, 1), round(self.y0, 1), round(self.x1, 1), round(self.y1, 1)],
-                    jpeg_reduce=self.reduce, note=self.note)
+                    jpeg_reduce=self.reduce, note=self.note, calibration_mismatch=self.mismatch or None)
 
 
 def plan_crop(width: int, height: int, image_meta: dict, intrinsics: Optional[dict]) -> CropPlan:
     """The rectangle of the real frame that the policy's camera would see."""
     size = image_meta["height"]
-    if intrinsics and intrinsics["fx"] > 0 and intrinsics["fy"] > 0:
+    mismatch = ""
+    if intrinsics and intrinsics.get("fx", 0) > 0 and intrinsics.get("fy", 0) > 0:
         sx = width / intrinsics["width"] if intrinsics.get("width") else 1.0
         sy = height / intrinsics["height"] if intrinsics.get("height") else 1.0
+        if (sx, sy) != (1.0, 1.0):
+            mismatch = (f"the calibration is for {intrinsics['width']}x{intrinsics['height']}, the frames are "
+                        f"{width}x{height}: intrinsics scaled by {sx:.3g} x {sy:.3g}"
+                        + (" (another aspect ratio: check the pairing)" if abs(sx - sy) > 0.01 * max(sx, sy) else ""))
         fx, fy = intrinsics["fx"] * sx, intrinsics["fy"] * sy
         cx, cy = intrinsics["cx"] * sx, intrinsics["cy"] * sy
         hw, hh = fx * np.tan(image_meta["fov_x_rad"] / 2), fy * np.tan(image_meta["fov_y_rad"] / 2)
@@ -50,7 +57,7 @@ def plan_crop(width: int, height: int, image_meta: dict, intrinsics: Optional[di
         if crop / r >= 1.5 * size:
             reduce = r
             break
-    return CropPlan(cx - hw, cy - hh, cx + hw, cy + hh, reduce, note)
+    return CropPlan(cx - hw, cy - hh, cx + hw, cy + hh, reduce, note, mismatch)
 
 
 def adapt(frame: Decoded, plan: CropPlan, size: int) -> np.ndarray:
@@ -61,10 +68,31 @@ def adapt(frame: Decoded, plan: CropPlan, size: int) -> np.ndarray:
     x1, y1 = int(round(plan.x1 * s)), int(round(plan.y1 * s))
     h, w = img.shape[:2]
     x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, max(x1, x0 + 1)), min(h, max(y1, y0 + 1))
-    crop = img[y0:y1, x0:x1]
-    out = cv2.resize(crop, (size, size), interpolation=cv2.INTER_AREA)
+    out = resize(img[y0:y1, x0:x1], size, size)
     if out.ndim == 2:
         out = out[..., None]
     if out.shape[2] == 1:
         out = np.repeat(out, 3, axis=2)
     return np.ascontiguousarray(out)
+
+
+def resize(img: np.ndarray, width: int, height: int) -> np.ndarray:
+    """cv2.resize (area) of a view as the decoders return it, copying only what OpenCV cannot read in place: a
+    channel-reversed view (BGR) is resized as it lies and reversed after, a view with padded pixels (RGBA's RGB)
+    is made contiguous."""
+    flip = img.ndim == 3 and img.strides[-1] < 0
+    src = img[..., ::-1] if flip else img
+    if src.ndim == 3 and src.strides[1] != src.shape[2] * src.itemsize:
+        src = np.ascontiguousarray(src)
+    out = cv2.resize(src, (width, height), interpolation=cv2.INTER_AREA)
+    return out[..., ::-1] if flip and out.ndim == 3 else out
+
+
+def thumbnail(img: np.ndarray, longest: int = 640) -> tuple[np.ndarray, float]:
+    """A copy at most ``longest`` pixels on its longer side (the figures' originals), and its scale."""
+    h, w = img.shape[:2]
+    k = min(1.0, longest / max(h, w))
+    if k == 1.0:
+        return np.array(img), 1.0
+    out = resize(img, max(1, round(w * k)), max(1, round(h * k)))
+    return (out[..., None] if out.ndim == 2 else out), k

@@ -1,7 +1,8 @@
 """Camera messages -> numpy images: ROS 2 Image / CompressedImage, Foxglove RawImage / CompressedImage.
 
 Every decoder returns ``Decoded(image, kind, encoding)``: ``kind`` is ``color`` (uint8 RGB, H x W x 3), ``mono``
-(uint8 H x W x 1) or ``depth`` (float32 metres, H x W x 1). ``reduce`` (1, 2, 4, 8) asks JPEG/PNG decoding for a
+(uint8 H x W x 1) or ``depth`` (float32 metres, H x W x 1; ``16UC1`` and ``mono16`` are millimetres, as depth
+cameras publish them). ``reduce`` (1, 2, 4, 8) asks JPEG/PNG decoding for a
 smaller image straight from the codec (libjpeg's DCT scaling): the policy sees 64 x 64, so a 640 x 480 frame need
 not be decoded in full.
 """
@@ -70,6 +71,12 @@ def stamp_ns(msg) -> int | None:
     return total if total > 0 else None
 
 
+def frame_id(msg) -> str:
+    """header.frame_id (ROS) or frame_id (Foxglove); "" when the message has none."""
+    h = field(msg, "header")
+    return str((field(h, "frame_id") if h is not None else None) or field(msg, "frame_id", "") or "")
+
+
 def decode_raw(msg) -> Decoded:
     enc = str(field(msg, "encoding", "")).strip()  # writers that pad the field (" rgb8 ") mean the same
     h, w = int(field(msg, "height", 0)), int(field(msg, "width", 0))
@@ -89,21 +96,21 @@ def decode_raw(msg) -> Decoded:
         buf = np.frombuffer(data, np.uint8, count=s * h if len(data) >= s * h else len(data))
         if len(buf) < s * h:
             buf = np.pad(buf, (0, s * h - len(buf)))
-        arr = buf.reshape(h, s)[:, :w * bpp].copy()
+        arr = buf.reshape(h, s)
+        # views where the layout allows (no padding, native byte order): a 192 MB frame is not copied twice
+        arr = arr[:, :w * bpp] if s == w * bpp else np.ascontiguousarray(arr[:, :w * bpp])
         dt = np.dtype(dtype).newbyteorder(">" if big else "<")
-        return arr.view(dt).reshape(h, w, ch).astype(np.dtype(dtype).newbyteorder("="))
+        return arr.view(dt).reshape(h, w, ch).astype(np.dtype(dtype).newbyteorder("="), copy=False)
 
     if e in ("rgb8", "bgr8"):
         img = rows(3, ch=3)
-        return Decoded(img if e == "rgb8" else img[..., ::-1].copy(), "color", enc)
+        return Decoded(img if e == "rgb8" else img[..., ::-1], "color", enc)
     if e in ("rgba8", "bgra8"):
         img = rows(4, ch=4)[..., :3]
-        return Decoded(img.copy() if e == "rgba8" else img[..., ::-1].copy(), "color", enc)
+        return Decoded(img if e == "rgba8" else img[..., ::-1], "color", enc)
     if e in ("mono8", "8uc1"):
         return Decoded(rows(1), "mono", enc)
-    if e == "mono16":
-        return Decoded((rows(2, np.uint16) >> 8).astype(np.uint8), "mono", enc)
-    if e == "16uc1":
+    if e in ("16uc1", "mono16"):  # mono16 is what depth cameras publish (RealSense, image_pipeline): mm
         return Decoded(rows(2, np.uint16).astype(np.float32) / 1000.0, "depth", enc)
     if e == "32fc1":
         return Decoded(rows(4, np.float32), "depth", enc)
@@ -134,9 +141,9 @@ def decode_compressed(msg, reduce: int = 1) -> Decoded:
         img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError(f"corrupt {fmt} frame ({len(data)} bytes)")
-        if base.startswith("16uc1"):
-            return Decoded(img.astype(np.float32)[..., None] / 1000.0, "depth", fmt)
-        return Decoded((img >> 8).astype(np.uint8)[..., None], "mono", fmt)
+        if img.dtype != np.uint16:
+            raise ValueError(f"{fmt} frame holds {img.dtype} pixels, not 16-bit")
+        return Decoded(img.astype(np.float32)[..., None] / 1000.0, "depth", fmt)
     mono = base.startswith(("mono", "8uc1"))
     r = reduce if "jpeg" in codec or "jpg" in codec or base in ("jpeg", "jpg") else 1
     flag = _REDUCED[r][1 if mono else 0]
@@ -166,6 +173,12 @@ def _compressed_depth(fmt: str, data: bytes) -> Decoded:
 
 def decode(kind: str, msg, reduce: int = 1) -> Decoded:
     return decode_raw(msg) if kind == "raw" else decode_compressed(msg, reduce)
+
+
+def raw_size(msg) -> tuple[int, int] | None:
+    """(width, height) of a raw image from its fields (None when they are not positive)."""
+    w, h = int(field(msg, "width", 0) or 0), int(field(msg, "height", 0) or 0)
+    return (w, h) if w > 0 and h > 0 else None
 
 
 def compressed_size_hint(msg) -> tuple[int, int] | None:

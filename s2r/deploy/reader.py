@@ -170,6 +170,7 @@ def _messages(path: Path, sr: LogScan) -> Iterator[tuple]:
 
     schemas, channels = {}, {}
     pos, bad_chunk = len(MAGIC), None
+    sr.skipped.clear()  # a summary-less log is streamed by scan() first: report its damage once
     with open(path, "rb") as f:
         while True:
             f.seek(pos)
@@ -181,6 +182,7 @@ def _messages(path: Path, sr: LogScan) -> Iterator[tuple]:
                     if isinstance(rec, Chunk):
                         try:
                             inner, bad_chunk = breakup_chunk(rec, validate_crc=True), None
+                            rec.data = b""  # the compressed bytes: not kept while the chunk's messages are used
                         except Exception as e:  # noqa: BLE001  (bad compression or CRC: skip this chunk only)
                             bad_chunk = dict(start=start, end=end, what="chunk", reason=f"{type(e).__name__}: {e}",
                                              messages=0, by_channel={})
@@ -206,13 +208,39 @@ def _messages(path: Path, sr: LogScan) -> Iterator[tuple]:
                         return
                 return
             except Exception as e:  # noqa: BLE001  (the stream broke: a corrupt length, or the file ends here)
-                nxt = next((c for c in sr.chunk_starts if c > end), None)
+                nxt = next((c for c in sr.chunk_starts if c > end), None) if sr.chunk_starts else \
+                    _next_chunk(f, end)
                 reason = f"{type(e).__name__}: {e}"
                 if nxt is None:
                     sr.truncated, sr.error = True, reason
                     return
                 sr.skipped.append(dict(start=end, end=nxt, what="records", reason=reason, messages=None))
                 pos, bad_chunk = nxt, None
+
+
+def _next_chunk(f, after: int, block: int = 1 << 20) -> Optional[int]:
+    """Where the next chunk record starts after ``after``, found by scanning (a log without a chunk index): an
+    opcode 0x06 whose length fits the file and whose header is a chunk's (sizes that fit, a known compression)."""
+    import struct
+
+    size = f.seek(0, 2)
+    pos = after + 1
+    while pos < size:
+        f.seek(pos)
+        buf = f.read(block + 64)  # the overlap: a header that straddles two blocks is seen whole
+        i = buf.find(b"\x06")
+        while 0 <= i < min(block, len(buf)):
+            head = buf[i:i + 53]
+            if len(head) >= 53:
+                length, _, _, usize, _, clen = struct.unpack_from("<QQQQII", head, 1)
+                if clen <= 4 and head[41:41 + clen] in (b"", b"zstd", b"lz4") and usize < (1 << 40):
+                    (records,) = struct.unpack_from("<Q", head, 41 + clen)
+                    # the record's length is exactly its fields' (the tightest check there is without its data)
+                    if length == 8 * 3 + 4 + 4 + clen + 8 + records and pos + i + 9 + length <= size:
+                        return pos + i
+            i = buf.find(b"\x06", i + 1)
+        pos += block
+    return None
 
 
 def _decoder(factories, encoding: str, schema):
@@ -237,8 +265,7 @@ def camera_info(msg) -> Optional[dict]:
 
 
 def info_topic_for(image_topic: str, info_topics: list[str]) -> Optional[str]:
-    """The CameraInfo topic of an image topic: the one sharing the longest namespace prefix, else the log's only
-    calibration."""
+    """The CameraInfo topic sharing the longest namespace prefix with an image topic (None if none shares one)."""
     parts = image_topic.strip("/").split("/")
     best, best_len = None, 0
     for t in info_topics:
@@ -248,10 +275,20 @@ def info_topic_for(image_topic: str, info_topics: list[str]) -> Optional[str]:
             n += 1
         if n > best_len:
             best, best_len = t, n
-    if best is None and len(info_topics) == 1:  # rerun's /image + /camera_info: the log's only calibration
-        best = info_topics[0]
     return best
 
 
-__all__ = ["LogError", "LogScan", "Message", "scan", "iter_messages", "camera_info", "info_topic_for", "stamp_ns",
+def pair_calibration(frame_id: str, received: dict[str, dict], info_topics: list[str]) -> tuple[Optional[str], str]:
+    """(calibration topic, how it was paired) for an image with no calibration in its namespace: the one whose
+    frame_id is the image's (Lichtblick, multi-camera rigs), else the log's only calibration (rerun's /image +
+    /camera_info), else none."""
+    same = [t for t, c in received.items() if frame_id and c.get("frame_id") == frame_id]
+    if len(same) == 1:
+        return same[0], "frame_id"
+    if len(info_topics) == 1:
+        return info_topics[0], "the log's only calibration"
+    return None, ""
+
+
+__all__ = ["LogError", "LogScan", "Message", "scan", "iter_messages", "camera_info", "info_topic_for", "pair_calibration", "stamp_ns",
            "check_file"]

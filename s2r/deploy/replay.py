@@ -29,6 +29,9 @@ class ReplayConfig:
     topic: Optional[str] = None
     """evaluate only this image topic (default: every image topic, each on its own)"""
     batch: int = 64
+    """frames per policy batch, at most"""
+    batch_mb: int = 64
+    """... and at most this many MB of messages waiting for it (memory stays bounded whatever the frame size)"""
     copy_camera: bool = True
     """copy the camera messages into replay.mcap beside the action channel"""
     figures: bool = True

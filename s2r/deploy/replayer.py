@@ -16,10 +16,10 @@ import torch
 from s2r.gap import ColorStats, OODScorer
 from s2r.progress import tqdm
 
-from .adapt import CropPlan, adapt, plan_crop
+from .adapt import CropPlan, adapt, plan_crop, thumbnail
 from .bundle import BundleError, Policy
-from .decode import UnsupportedEncoding, compressed_size_hint, decode, stamp_ns
-from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, scan
+from .decode import UnsupportedEncoding, compressed_size_hint, decode, frame_id, raw_size, stamp_ns
+from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, pair_calibration, scan
 
 ACTION_TOPIC = "/s2r/policy_action"
 
@@ -32,6 +32,8 @@ class TopicSettings:
     schema: str
     kind: str
     info_topic: Optional[str] = None
+    paired_by: str = ""
+    """how the calibration was paired with the image topic: namespace, frame_id, the log's only calibration"""
     plan: Optional[CropPlan] = None
     encoding: str = ""
     frame_kind: str = ""
@@ -68,6 +70,7 @@ class TopicState:
 
     settings: TopicSettings
     pending: list = field(default_factory=list)
+    pending_bytes: int = 0
     acc: TopicAccumulators = field(default_factory=TopicAccumulators)
 
     @property
@@ -100,7 +103,7 @@ class Replayer:
         """(Decoded, adapted image), (Decoded, None) for depth, or (the exception, None) for a frame that fails."""
         try:
             if st.plan is None or (intr is not None and st.plan.note.startswith("no CameraInfo")):
-                hint = compressed_size_hint(m.msg) if st.kind == "compressed" else None
+                hint = compressed_size_hint(m.msg) if st.kind == "compressed" else raw_size(m.msg)
                 if hint is None:
                     h, w = decode(st.kind, m.msg, 1).image.shape[:2]
                 else:
@@ -115,9 +118,10 @@ class Replayer:
         """Decode and run the pending frames of a topic; returns (log_time, stamp, action) for the output log."""
         if not ts.pending:
             return []
-        pend, ts.pending = ts.pending, []
+        pend, ts.pending, ts.pending_bytes = ts.pending, [], 0
         st, acc = ts.settings, ts.acc
-        results = list(self.pool.map(lambda a: self._decode_adapt(st, a[0], a[1]), [(m, i) for m, i, _ in pend]))
+        # consumed as they come: each full-size frame is freed once adapted, not held for the whole batch
+        results = self.pool.map(lambda a: self._decode_adapt(st, a[0], a[1]), [(m, i) for m, i, _ in pend])
         imgs, times = [], []
         for (m, _, t), (d, img) in zip(pend, results):
             if isinstance(d, UnsupportedEncoding):
@@ -137,7 +141,8 @@ class Replayer:
             imgs.append(img)
             times.append((t, m.log_time))
             if len(acc.samples) < 6 or (acc.frames % 97 == 0 and len(acc.samples) < 12):
-                acc.samples.append((d.image if d.image.shape[2] == 3 else np.repeat(d.image, 3, 2), img, d.scale))
+                small, k = thumbnail(d.image)  # the figures' originals, not 12 full frames in memory
+                acc.samples.append((small if small.shape[2] == 3 else np.repeat(small, 3, 2), img, d.scale * k))
         if not imgs:
             return []
         return self._run_policy(acc, np.stack(imgs), times)
@@ -181,14 +186,16 @@ class Replayer:
         action_topics = [t for t, s in sc.topics.items() if classify(s) == "action"]
         states = {t: TopicState(TopicSettings(t, s, classify(s), info_topic=info_topic_for(t, info_topics)))
                   for t, s in images.items()}
-        intr: dict[str, dict] = {}
+        for ts in states.values():
+            ts.settings.paired_by = "namespace" if ts.settings.info_topic else ""
+        intr: dict[str, dict] = {}  # calibration topic -> intrinsics ({"uncalibrated": True} for an all-zero K)
         logged: dict[int, np.ndarray] = {}
         joint_state_msgs = 0
         bar = tqdm(total=sum(sc.counts.get(t, 0) for t in images) or None, desc=path.name, unit="frame", leave=False)
         for m in iter_messages(path, topics=set(images) | set(info_topics) | set(action_topics), scan_result=sc):
             ok = m.msg is not None and not isinstance(m.msg, Exception)
             if m.kind == "camera_info" and ok:
-                intr.update({m.topic: ci} if (ci := camera_info(m.msg)) else {})
+                intr[m.topic] = camera_info(m.msg) or intr.get(m.topic) or {"uncalibrated": True}
             elif m.kind == "joint_state":
                 joint_state_msgs += 1
             elif m.kind == "action" and ok and getattr(m.msg, "data", None) is not None:
@@ -204,9 +211,9 @@ class Replayer:
                 ts.acc.fail(m.msg if isinstance(m.msg, Exception) else
                             LookupError(f"no decoder for {enc!r} messages of schema {m.schema!r}"))
                 continue
-            info = intr.get(ts.settings.info_topic) if ts.settings.info_topic else None
-            ts.pending.append((m, info, stamp_ns(m.msg) or m.log_time))
-            if len(ts.pending) >= self.cfg.batch:
+            ts.pending.append((m, self._calibration(ts.settings, m.msg, intr, info_topics), stamp_ns(m.msg) or m.log_time))
+            ts.pending_bytes += 2 * len(m.raw)  # the message as read and as decoded
+            if len(ts.pending) >= self.cfg.batch or ts.pending_bytes >= self.cfg.batch_mb * 2**20:
                 self._emit(writer, ts, self.flush(ts))
         for ts in states.values():
             self._emit(writer, ts, self.flush(ts))
@@ -219,6 +226,18 @@ class Replayer:
             info = intr.get(ts.settings.info_topic) if ts.settings.info_topic else None
             report["topics"].append(self.topic_report(ts, info, logged, joint_state_msgs, out_dir, path))
         return report
+
+    @staticmethod
+    def _calibration(st: TopicSettings, msg, intr: dict, info_topics: list) -> Optional[dict]:
+        """The intrinsics for this frame: its namespace's calibration, else paired by frame_id or as the only one."""
+        if st.paired_by != "namespace":
+            t, how = pair_calibration(frame_id(msg), {k: v for k, v in intr.items() if "fx" in v}, info_topics)
+            if t is not None:
+                st.info_topic, st.paired_by = t, how
+        info = intr.get(st.info_topic) if st.info_topic else None
+        if info is not None and info.get("uncalibrated"):
+            return None
+        return info
 
     @staticmethod
     def _count_skipped(sc, states: dict) -> None:
@@ -245,9 +264,12 @@ class Replayer:
         from s2r.gap import action_gap, feature_gap
 
         st, acc = ts.settings, ts.acc
+        calibration = _calibration_note(st, intr)
+        intr = intr if intr and "fx" in intr else None
         rep = dict(topic=st.topic, schema=st.schema, encoding=st.encoding, frames=acc.frames,
                    failed_frames=acc.failed_frames, kind=st.frame_kind or ("unsupported" if acc.unsupported else ""),
-                   camera_info=st.info_topic if intr else None, crop=st.plan.as_dict() if st.plan else None,
+                   camera_info=st.info_topic if intr else None, calibration=calibration,
+                   crop=st.plan.as_dict() if st.plan else None,
                    errors=acc.errors)
         if acc.unsupported and acc.frames == 0:
             return {**rep, "error": acc.unsupported}
@@ -303,6 +325,20 @@ class Replayer:
             actions=actions_figure(t, A, self.ref["action_sample"], self.meta["action"]["layout"],
                                    Path(f"{base}__actions.png"), topic))
         return {k: Path(v).name for k, v in figs.items()}
+
+
+def _calibration_note(st: TopicSettings, intr: Optional[dict]) -> str:
+    """Which calibration the topic used and how it was paired, or why it has none."""
+    if intr is None:
+        return ("no CameraInfo / CameraCalibration in its namespace, with its frame_id, or alone in the log"
+                if st.info_topic is None else
+                f"{st.info_topic} was never received")
+    if "fx" not in intr:
+        return f"{st.info_topic} is uncalibrated (K all zero): field of view unknown"
+    note = f"{st.info_topic} (paired by {st.paired_by})"
+    if st.plan is not None and st.plan.mismatch:
+        note += f"; {st.plan.mismatch}"
+    return note
 
 
 def _finite(x) -> Optional[float]:

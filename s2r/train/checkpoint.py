@@ -4,6 +4,7 @@ metrics.csv and the signals that ask a run to save and stop."""
 from __future__ import annotations
 
 import csv
+import json
 import io
 import os
 import signal
@@ -19,7 +20,7 @@ from s2r.io import write_text
 from .config import TrainConfig, to_dict
 
 # the settings a resumed run must share with the run it continues
-RESUME_KEYS = ("num_envs", "num_steps", "seed")
+RESUME_KEYS = ("num_envs", "num_steps", "seed", "demo_episodes", "demo_chunk", "demo_noise", "demo_noise_prob")
 RESUME_ENV_KEYS = ("profile", "control_mode", "image_size", "obs_mode")
 
 
@@ -84,15 +85,18 @@ class Checkpoints:
 
 def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
     """Refuse bad input before anything starts: a run dir that holds a run (or not, with --resume), a resumed
-    run's settings that differ, a bad profile or count."""
+    run's settings that differ, a bad profile or count. A resumed run says in one line where it continues."""
     from s2r.randomizers import ProfileError, load_profile
 
     run_dir = ckpts.dir.parent
     point = ckpts.resume_point()
-    if cfg.resume and point is None and not (run_dir / "demos.npz").exists():
-        raise UserError(f"--resume: {run_dir} holds no checkpoint and no demos.npz; start the run without --resume")
-    if not cfg.resume and point is not None:
-        raise UserError(f"{run_dir} already holds a run ({point.name}); pass --resume to continue it or choose "
+    chunks = demo_chunks_written(run_dir)
+    demos = (run_dir / "demos.npz").exists()
+    if cfg.resume and point is None and not demos and not chunks:
+        raise UserError(f"--resume: {run_dir} holds no checkpoint and no demos; start the run without --resume")
+    if not cfg.resume and (point is not None or chunks):
+        what = point.name if point is not None else "demos/"
+        raise UserError(f"{run_dir} already holds a run ({what}); pass --resume to continue it or choose "
                         "another --run-dir")
     try:
         load_profile(cfg.env.profile, axes=cfg.env.axes)
@@ -100,10 +104,30 @@ def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
         raise UserError(str(e)) from None
     if cfg.num_envs < 1 or cfg.total_steps < 1:
         raise UserError("--num-envs and --total-steps must be at least 1")
-    if cfg.resume and point is not None:
+    if not cfg.resume:
+        return
+    if point is not None:
         check_resumable(ckpts.resume_checkpoint()["config"], cfg)
-    elif cfg.resume:
-        print(f"resuming {run_dir} after its demonstrations (demos.npz): behaviour cloning starts again")
+        return  # Checkpoints.resume says where
+    if (run_dir / "config.json").exists():
+        check_resumable(json.loads((run_dir / "config.json").read_text()), cfg)
+    if demos:
+        print(f"resuming {run_dir} from its demonstrations (demos.npz): behaviour cloning starts again")
+    else:
+        print(f"resuming {run_dir} during its demonstrations: {chunks} of {len(demo_chunks(cfg))} chunks written, "
+              "the collection continues")
+
+
+def demo_chunks(cfg: TrainConfig) -> list[int]:
+    """Episodes per demo chunk: demo_chunk each, the rest in the last."""
+    size = max(1, cfg.demo_chunk)
+    full, rest = divmod(cfg.demo_episodes, size)
+    return [size] * full + ([rest] if rest else [])
+
+
+def demo_chunks_written(run_dir: Path) -> int:
+    d = Path(run_dir) / "demos"
+    return len(list(d.glob("chunk_*.npz"))) if d.is_dir() else 0
 
 
 def check_resumable(saved: dict, cfg: TrainConfig) -> None:
@@ -111,7 +135,7 @@ def check_resumable(saved: dict, cfg: TrainConfig) -> None:
 
     now = to_dict(cfg)
     env = saved_env(saved)
-    pairs = [(k, saved.get(k), now[k]) for k in RESUME_KEYS]
+    pairs = [(k, saved[k], now[k]) for k in RESUME_KEYS if k in saved]  # runs older than a key skip it
     pairs += [(k, env.get(k), now["env"][k]) for k in RESUME_ENV_KEYS]
     for k, was, is_ in pairs:
         if was != is_:

@@ -45,6 +45,9 @@ class TrainConfig:
     noise of this std (normalized units; 0.1 = 1.5 cm a waypoint), the label stays the expert's clean action, so
     the demos also hold the recoveries from the small errors a cloned policy makes"""
     demo_noise_prob: float = 0.5
+    demo_chunk: int = 100
+    """demos are collected and written in chunks of this many episodes (demos/chunk_*.npz, each from its own seeded
+    reset), so a run killed during the collection resumes at its first missing chunk"""
     bc_epochs: int = 20
     bc_batch_size: int = 32
     """small batches: localizing a 5-pixel dice needs many gradient steps more than large batches"""

@@ -14,17 +14,19 @@ from .config import TrainConfig
 
 
 def collect_demos(envs, episodes: int, seed: int, use_depth: bool, noise: float = 0.0,
-                  noise_prob: float = 0.0) -> dict[str, np.ndarray]:
-    """Run the expert (privileged state) in the workers; keep what the actor sees and the expert's actions.
-    With ``noise``, a ``noise_prob`` share of the episodes executes noisy actions (DART); labels stay clean."""
+                  noise_prob: float = 0.0, bar=None) -> dict[str, np.ndarray]:
+    """Run the expert (privileged state) in the workers from one seeded reset; keep what the actor sees and the
+    expert's actions. With ``noise``, a ``noise_prob`` share of the episodes executes noisy actions (DART); labels
+    stay clean. ``bar``: a progress bar to advance (else one of its own)."""
     from s2r.progress import tqdm
 
+    own_bar = bar is None
+    bar = tqdm(total=episodes, desc="demos", unit="ep") if own_bar else bar
     buf = {k: [] for k in ("rgb", "state", "priv", "expert", "visible") + (("depth",) if use_depth else ())}
     obs, info = envs.reset(seed=seed)
     rng = np.random.default_rng([seed, 17])
     noisy = rng.random(envs.num_envs) < noise_prob
     done_eps, wins = 0, 0
-    bar = tqdm(total=episodes, desc="demos", unit="ep")
     visible = np.ones(envs.num_envs, bool)
     while done_eps < episodes:
         for k in buf:
@@ -40,7 +42,8 @@ def collect_demos(envs, episodes: int, seed: int, use_depth: bool, noise: float 
             wins += bool(fi.get("success", False))
             bar.update(1)
             bar.set_postfix(expert_success=f"{wins / done_eps:.2f}")
-    bar.close()
+    if own_bar:
+        bar.close()
     return {k: np.stack(v).reshape((-1,) + np.stack(v).shape[2:]) for k, v in buf.items()}
 
 

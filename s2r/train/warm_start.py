@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,23 +13,45 @@ from s2r.errors import UserError
 from s2r.evaluate import agent_policy, evaluate
 from s2r.io import write_json, write_npz
 
-from .checkpoint import Progress
+from .checkpoint import Progress, demo_chunks
 from .config import TrainConfig
 from .losses import behaviour_clone
 from .rollout import collect_demos
 
 
 def demonstrations(cfg: TrainConfig, envs, run_dir: Path) -> dict[str, torch.Tensor]:
-    """The expert's demos of this run as tensors: read from demos.npz, or collected and written there."""
+    """The expert's demos of this run as tensors: read from demos.npz, or collected chunk by chunk (each chunk a
+    file in demos/, kept until demos.npz is written, so a killed collection continues at its first missing chunk)."""
     path = Path(run_dir) / "demos.npz"
     if path.exists():
-        with np.load(path) as z:
-            demos = {k: z[k] for k in z.files}
-    else:
-        demos = collect_demos(envs, cfg.demo_episodes, cfg.seed + 10_000, cfg.env.use_depth, cfg.demo_noise,
-                              cfg.demo_noise_prob)
-        write_npz(path, demos)
+        demos = _read_npz(path)
+        return to_torch(demos, keys=tuple(demos))
+    from s2r.progress import tqdm
+
+    chunk_dir = Path(run_dir) / "demos"
+    sizes = demo_chunks(cfg)
+    bar = tqdm(total=cfg.demo_episodes, desc="demos", unit="ep")
+    parts = []
+    for c, n in enumerate(sizes):
+        f = chunk_dir / f"chunk_{c:05d}.npz"
+        if f.exists():
+            parts.append(_read_npz(f))
+            bar.update(n)
+            continue
+        # each chunk from its own seeded reset and noise stream: the same chunk whether or not the run was killed
+        parts.append(collect_demos(envs, n, cfg.seed + 10_000 + c * cfg.num_envs, cfg.env.use_depth,
+                                   cfg.demo_noise, cfg.demo_noise_prob, bar=bar))
+        write_npz(f, parts[-1])
+    bar.close()
+    demos = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    write_npz(path, demos)
+    shutil.rmtree(chunk_dir, ignore_errors=True)
     return to_torch(demos, keys=tuple(demos))
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
 
 
 def behaviour_cloned(cfg: TrainConfig, agent, policy, demos: dict[str, torch.Tensor], envs,
