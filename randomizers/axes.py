@@ -362,7 +362,6 @@ class ObjectRandomizer(Randomizer):
     def on_load_scene(self, env, rng):
         r = self.ranges
         env.dice_sizes[:] = r["dice_size"].sample(rng, env.num_envs)
-        env.reconfiguration_freq = self.settings["reconfigure_every"]
         n = int(max(r["distractors"].choices)) if r["distractors"].dist == "choice" else int(r["distractors"].high)
         self._distractors = []
         self._distractor_half = []

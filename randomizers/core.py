@@ -204,18 +204,22 @@ class RandomizerSet:
         """This episode's randomization seed. ManiSkill keeps the episode seed across seedless resets (auto
         resets in a vector env), so episodes after a seeded reset are numbered: (seed, 0), (seed, 1), ... --
         the same seed still gives the same sequence of samples, and no two episodes repeat one."""
-        if not hasattr(self, "_count"):
-            self._count = [0] * env.num_envs
-        seeded = getattr(env, "_seeded_reset", True)
-        self._count[i] = 0 if seeded else self._count[i] + 1
-        seed = self._seed(env, i)
-        if self._count[i] == 0:
+        if hasattr(env, "episode_index"):  # the task numbers its episodes (GraspDiceEnv.reset): one count
+            seed, count = env.episode_anchor, env.episode_index
+        else:
+            if not hasattr(self, "_count"):
+                self._count = [0] * env.num_envs
+            self._count[i] = 0 if getattr(env, "_seeded_reset", True) else self._count[i] + 1
+            seed, count = self._seed(env, i), self._count[i]
+        if count == 0:
             return seed
-        return int(np.random.default_rng([seed & 0xFFFFFFFF, self._count[i], 77]).integers(2**31))
+        return int(np.random.default_rng([seed & 0xFFFFFFFF, count, 77]).integers(2**31))
 
     def on_load_scene(self, env) -> None:
         for a in self.active():
-            a.on_load_scene(env, axis_seed(self._seed(env, 0), a.name, stream=7))
+            # keyed by the episode's scene (seed block), not by whichever episode happened to reconfigure
+            a.on_load_scene(env, axis_seed(env.scene_seed() if hasattr(env, "scene_seed") else self._seed(env, 0),
+                                           a.name, stream=7))
 
     def on_load_lighting(self, env) -> None:
         for a in self.active():

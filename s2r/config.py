@@ -50,6 +50,37 @@ class EnvConfig:
 EnvFlags = Annotated[EnvConfig, Flat] if Flat is not None else EnvConfig
 
 
+@dataclass(frozen=True)
+class SeedRanges:
+    """Episode seeds by purpose; no range overlaps another, so no number is tuned on the seeds it is reported on.
+    A seed names a whole episode, its scene included (GraspDiceEnv.scene_key)."""
+
+    train: range = range(0, 1_000_000)
+    """demonstrations and the trainer's rollouts"""
+    selection: range = range(1_000_000, 2_000_000)
+    """the trainer's held-out evaluations, which pick best.pt"""
+    test: range = range(2_000_000, 3_000_000)
+    """what a result is reported on: `s2r eval`'s default, bench_learning, the README's figures"""
+    reference: range = range(3_000_000, 4_000_000)
+    """the export's simulated reference frames (the gap report's "sim")"""
+    demos_offset: int = 500_000
+    """demonstrations start here within train: apart from the rollouts' seeds"""
+
+    def train_rollout(self, seed: int, update: int, env: int, num_envs: int, per_scene: int = 5) -> int:
+        """The seed of worker ``env``'s seeded reset at ``update``: a worker stays in one scene (seed block) for
+        ``per_scene`` updates and then moves on, so the rollouts do not rebuild the scene every update (~160 ms)."""
+        block = ((update // per_scene) * num_envs + env + seed * 7919) * 1000  # blocks of 1000 seeds: any B <= 1000
+        return self.train.start + (block + update % per_scene) % self.demos_offset
+
+    def demo(self, seed: int, chunk: int, env: int, num_envs: int) -> int:
+        """The seed of worker ``env``'s reset for demo chunk ``chunk``: a scene of its own per (chunk, worker)."""
+        return self.train.start + self.demos_offset + ((chunk * num_envs + env + seed * 7919) * 1000) % (
+            len(self.train) - self.demos_offset)
+
+
+SEEDS = SeedRanges()
+
+
 def to_dict(cfg) -> dict:
     """A config as plain JSON types (paths as strings), nested configs as dicts."""
     d = asdict(cfg)
@@ -78,4 +109,4 @@ def saved_env(config: dict) -> dict:
     return env
 
 
-__all__ = ["EnvConfig", "EnvFlags", "from_dict", "saved_env", "to_dict"]
+__all__ = ["EnvConfig", "EnvFlags", "SEEDS", "SeedRanges", "from_dict", "saved_env", "to_dict"]

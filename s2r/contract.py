@@ -73,7 +73,10 @@ STATE = Layout("state", [Field(f"qpos.{j}", "rad", "arm joint angle") for j in A
 PRIV = Layout("privileged", _pose("dice_pose", "the dice in the base frame")
               + [Field(f"tcp_to_dice.{k}", "m", "dice centre minus tcp, base frame") for k in "xyz"]
               + [Field("dice_size", "m", "edge length"), Field("is_grasped", "bool", "both fingers push on it"),
-                 Field("gripper_opening", "m", "distance between the finger pads")])
+                 Field("gripper_opening", "m", "distance between the finger pads"),
+                 # the critic's clock: without it a value target near the time limit cannot be told from one
+                 # mid-episode (the returns left differ, the inputs do not)
+                 Field("time_left", "1", "share of the episode's decisions left: 1 at reset, 0 at the time limit")])
 ACTION = Layout("action", [Field(f"ee.d{k}", "m", "tcp translation, base frame") for k in "xyz"]
                 + [Field(f"ee.dr{k}", "rad", "tcp rotation, XYZ Euler, root-aligned body frame") for k in "xyz"]
                 + [Field("gripper", "command", "-1 closed .. +1 open; see GRIPPER")])

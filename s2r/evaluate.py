@@ -13,6 +13,7 @@ from typing import Optional
 
 import numpy as np
 
+from s2r.config import SEEDS
 from s2r.progress import tqdm
 
 
@@ -26,7 +27,9 @@ class EvalConfig:
     policy: Optional[Path] = None
     """an exported bundle folder (policy.pt + policy.json)"""
     episodes: int = 100
-    seed: int = 1_000_000
+    seed: int = SEEDS.test.start
+    """episode k runs on seed + k; the default is the test range (s2r.config.SEEDS), apart from training's and from
+    the seeds the trainer picks best.pt on"""
     profile: Optional[str] = None
     """default: the profile the policy was trained with"""
     num_envs: int = 2
@@ -61,8 +64,9 @@ def bundle_policy(bundle):
     return act
 
 
-def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None) -> dict:
-    """Episode k on seed ``seed + k``, deterministic actions: rounds of one episode per worker."""
+def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on_step=None) -> dict:
+    """Episode k on seed ``seed + k``, deterministic actions: rounds of one episode per worker. ``on_step(obs,
+    reward, term, trunc, info, running)``, if given, sees every step (the trainer's critic probe)."""
     from s2r.envs.vector import final_infos, to_torch
 
     n = envs.num_envs
@@ -74,7 +78,10 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None) ->
         ret, length, running = np.zeros(n), np.zeros(n, int), np.arange(n) < k
         ok = np.zeros(n, bool)
         while running.any():
-            obs, r, term, trunc, info = envs.step(policy(to_torch(obs)))
+            o = to_torch(obs)
+            obs, r, term, trunc, info = envs.step(policy(o))
+            if on_step is not None:
+                on_step(o, r, term, trunc, info, running.copy())
             ret += r * running
             length += running
             done = term | trunc
@@ -125,8 +132,23 @@ def run(cfg: EvalConfig) -> dict:
         res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval")
     finally:
         envs.close()
+    lo, hi = wilson_interval(sum(res["successes"]), len(res["successes"]))
     out = dict(source=source, profile=env.profile, episodes=cfg.episodes, seed=cfg.seed,
-               success_rate=res["success_rate"], returns=res["returns"], lengths=res["lengths"],
-               successes=res["successes"], mean_return=float(np.mean(res["returns"])))
+               success_rate=res["success_rate"], success_ci95=[lo, hi], returns=res["returns"],
+               lengths=res["lengths"], successes=res["successes"], mean_return=float(np.mean(res["returns"])))
     write_json(cfg.out, out)
-    return dict(out=str(cfg.out), success_rate=out["success_rate"], mean_return=out["mean_return"])
+    print(f"success {sum(res['successes'])}/{cfg.episodes} = {res['success_rate']:.1%} "
+          f"(95% interval {lo:.1%} - {hi:.1%}) on seeds {cfg.seed} - {cfg.seed + cfg.episodes - 1}")
+    return dict(out=str(cfg.out), success_rate=out["success_rate"], success_ci95=[lo, hi],
+                mean_return=out["mean_return"])
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95% by default): unlike the normal approximation it stays in
+    [0, 1] and is not empty at 0/n or n/n."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))

@@ -21,7 +21,7 @@ import torch.nn as nn
 
 import s2r
 from s2r import contract
-from s2r.config import EnvConfig, to_dict
+from s2r.config import SEEDS, EnvConfig, to_dict
 from s2r.deploy.bundle import SCHEMA, sha256
 from s2r.io import write_bytes, write_json
 from s2r.models import ActorCritic, decide, keep_in_workspace
@@ -38,7 +38,8 @@ class ExportConfig:
     """onnx: also write policy.onnx (TorchScript is always written)"""
     reference_episodes: int = 100
     """simulated episodes (policy acting, training randomization) behind sim_reference.npz"""
-    reference_seed: int = 2_000_000
+    reference_seed: int = SEEDS.reference.start
+    """the simulated reference's episodes (s2r.config.SEEDS.reference: no result is reported on them)"""
     num_envs: int = 2
     torch_threads: int = 2
 

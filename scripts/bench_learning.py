@@ -1,12 +1,18 @@
-"""Success on held-out seeds under the `full` profile versus wall-clock minutes for the default recipe, as PNG.
+"""The learning benchmark: the default recipe's success on 300 test seeds, and (--compare) its DAgger-only ablation.
 
-    python scripts/bench_learning.py --run-dir runs/learning            # trains the default recipe first
-    python scripts/bench_learning.py --run-dir runs/recipe --no-train   # plots an existing run
+    python scripts/bench_learning.py                                  # the default recipe, training seed 0
+    python scripts/bench_learning.py --compare --seeds 0 1            # recipe and pg_coef=0, two training seeds
+    python scripts/bench_learning.py --compare --arm dagger_only --seeds 1   # one arm of one seed (resumable)
+    python scripts/bench_learning.py --tag short --compare -- --init-from runs/x/checkpoints/bc.pt --time-limit-min 20
 
-The curve is the trainer's periodic held-out evaluation (--eval-episodes of it, 20 by default); the final point
-is `s2r eval` of the final policy (latest.pt) on 300 further held-out seeds (2,000,000 on: neither trained on nor
-used to pick anything; the first 100 of them are the issue's measure, printed apart), beside best.pt (the maximum
-of the 20-seed evaluations) on the same seeds. Writes docs/learning_curve.png and a JSON line.
+Each (arm, seed) is one `s2r train` run in ``--runs/<tag>_<arm>_s<seed>``: trained (or resumed with --resume when
+killed; skipped once its summary.json exists), then its final policy (latest.pt) evaluated with `s2r eval` on the
+same test seeds for every arm (s2r.config.SEEDS.test: neither trained on nor used to pick best.pt). Each arm's
+result is written as it ends to results/learning_<tag>_<arm>_s<seed>.json (command, commit, figures), so a session
+that ends mid-benchmark loses only the arm in flight, and the next run continues it. Prints the decisions and
+updates each phase got, the share of fine-tuning updates with PPO's surrogate on and the critic's explained
+variance; with every arm done, each seed's recipe-minus-ablation difference. Plots docs/learning_curve.png.
+Arms differ only in the flags listed in ARMS; anything after `--` goes to every arm's `s2r train`.
 """
 
 from __future__ import annotations
@@ -16,38 +22,113 @@ import csv
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.config import SEEDS  # noqa: E402
+from s2r.evaluate import wilson_interval  # noqa: E402
+from s2r.io import write_json  # noqa: E402
+
+ARMS = {"recipe": [], "dagger_only": ["--pg-coef", "0"]}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run-dir", type=Path, default=ROOT / "runs" / "learning")
-    ap.add_argument("--no-train", action="store_true")
-    ap.add_argument("--episodes", type=int, default=300,
-                    help="final evaluation episodes (100 seeds leave a +-4 point standard error; 300 about +-2.4)")
-    ap.add_argument("--seed", type=int, default=2_000_000,
-                    help="first seed of the final evaluation: apart from the trainer's eval seeds, which chose best.pt")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
-    args = ap.parse_args()
-    if not args.no_train:
-        subprocess.run([sys.executable, "-m", "s2r", "train", "--run-dir", str(args.run_dir)], check=True)
-    rows = list(csv.DictReader(open(args.run_dir / "metrics.csv")))
-    pts = [(float(r["wall_time"]) / 60, float(r["eval_success_rate"])) for r in rows if r["eval_success_rate"] != ""]
-    # the final policy (latest.pt) and the one the 20-seed evaluations picked (best.pt: a maximum over noisy
-    # evaluations, biased upwards there), both on the same further held-out seeds
-    evs, first100 = {}, {}
-    for name, out in (("latest", "eval_final.json"), ("best", "eval_best_final.json")):
-        final = args.run_dir / out
-        subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(args.run_dir / "checkpoints" / f"{name}.pt"),
-                        "--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(final)], check=True)
-        rep = json.loads(final.read_text())
-        evs[name] = rep["success_rate"]
-        first100[name] = sum(rep["successes"][:100]) / min(100, len(rep["successes"]))
-    sp = args.run_dir / "summary.json"  # absent when the run was stopped early
-    summary = json.loads(sp.read_text()) if sp.exists() else dict(wall_time_min=float(rows[-1]["wall_time"]) / 60)
+def git_commit() -> str:
+    r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
+                           cwd=ROOT).stdout.strip()
+    return r.stdout.strip() + ("+dirty" if dirty else "")
 
+
+def train(run_dir: Path, seed: int, flags: list[str]) -> list[str]:
+    """Train (or resume) one arm; returns the command as a user would type it."""
+    cmd = ["s2r", "train", "--run-dir", str(run_dir), "--seed", str(seed), *flags]
+    if (run_dir / "summary.json").exists():
+        return cmd
+    resume = ["--resume"] if (run_dir / "config.json").exists() else []
+    subprocess.run([sys.executable, "-m", *cmd[1:], *resume], check=True, cwd=ROOT)
+    return cmd
+
+
+def phases(run_dir: Path) -> dict:
+    """What each phase got: demo episodes and decisions, BC epochs and steps, critic warm-up and fine-tuning updates
+    and decisions, the surrogate's share and the critic's explained variance (on rollouts and held-out)."""
+    cfg = json.loads((run_dir / "config.json").read_text())
+    rows = list(csv.DictReader(open(run_dir / "metrics.csv")))[1:]
+    num = lambda r, k: float(r[k]) if r.get(k, "") not in ("", "nan") else None  # noqa: E731
+    tuning = [r for r in rows if r.get("critic_warmup", "0") in ("0", "")]
+    demos = run_dir / "demos.npz"
+    decisions = None
+    if demos.exists():
+        import numpy as np
+
+        with np.load(demos) as z:
+            decisions = int(len(z["state"]))
+    batch = cfg["num_envs"] * cfg["num_steps"]
+    ev_eval = [num(r, "eval_explained_variance") for r in rows if num(r, "eval_explained_variance") is not None]
+    return dict(
+        demos=dict(episodes=cfg["demo_episodes"], decisions=decisions),
+        bc=dict(epochs=cfg["bc_epochs"], steps=(decisions // cfg["bc_batch_size"]) * cfg["bc_epochs"] if decisions
+                else None),
+        critic_warmup=dict(updates=len(rows) - len(tuning), decisions=(len(rows) - len(tuning)) * batch),
+        fine_tuning=dict(updates=len(tuning), decisions=len(tuning) * batch,
+                         surrogate_share=sum(num(r, "pg_weight") > 0 for r in tuning) / len(tuning) if tuning else None,
+                         explained_variance_mean=_mean([num(r, "explained_variance") for r in tuning]),
+                         explained_variance_last=num(tuning[-1], "explained_variance_ema") if tuning else None,
+                         eval_explained_variance_mean=_mean(ev_eval)),
+        budget=_budget(run_dir), wall_time_min=float(rows[-1]["wall_time"]) / 60 if rows else None)
+
+
+def _budget(run_dir: Path) -> dict | None:
+    """The PPO decisions planned and spent, and whether the wall-clock cap cut them (summary.json)."""
+    p = run_dir / "summary.json"
+    if not p.exists():
+        return None
+    s = json.loads(p.read_text())
+    return dict(planned=s.get("budget_steps"), done=s.get("global_step"), cut_by_time_limit=s.get(
+        "budget_cut_by_time_limit"))
+
+
+def _mean(xs) -> float | None:
+    xs = [x for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
+
+
+def evaluate(run_dir: Path, episodes: int) -> dict:
+    out = run_dir / "eval_test.json"
+    if not out.exists():
+        subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(run_dir / "checkpoints" / "latest.pt"),
+                        "--episodes", str(episodes), "--seed", str(SEEDS.test.start), "--out", str(out)], check=True,
+                       cwd=ROOT)
+    rep = json.loads(out.read_text())
+    k = sum(rep["successes"])
+    return dict(success_rate=rep["success_rate"], successes=k, episodes=len(rep["successes"]),
+                ci95=list(wilson_interval(k, len(rep["successes"]))), seeds=[rep["seed"], rep["seed"] + episodes - 1])
+
+
+def run_arm(args, arm: str, seed: int) -> dict:
+    result = ROOT / "results" / f"learning_{args.tag}_{arm}_s{seed}.json"
+    if result.exists():
+        return json.loads(result.read_text())
+    run_dir = args.runs / f"{args.tag}_{arm}_s{seed}"
+    t0 = time.time()
+    cmd = train(run_dir, seed, ARMS[arm] + args.train_args)
+    res = dict(arm=arm, seed=seed, command=" ".join(cmd), commit=git_commit(), date=time.strftime("%Y-%m-%d"),
+               machine=f"{_cpus()} CPU cores", test=evaluate(run_dir, args.episodes), phases=phases(run_dir),
+               bench_wall_min=(time.time() - t0) / 60)
+    write_json(result, res)
+    return res
+
+
+def _cpus() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0))
+
+
+def plot(results: list[dict], runs: Path, tag: str, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -56,28 +137,63 @@ def main() -> None:
     from s2r.io import savefig
 
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
-    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="held-out eval during training (20 seeds)")
-    ax.plot([summary["wall_time_min"]], [evs["latest"]], "r*", ms=14,
-            label=f"final policy, {args.episodes} further held-out seeds: {evs['latest']:.0%}")
-    best_min = max(pts, key=lambda p: p[1])[0]  # the first maximum: the evaluation that wrote best.pt
-    ax.plot([best_min], [evs["best"]], "kx", ms=9, mew=2,
-            label=f"best of the 20-seed evals, on the {args.episodes}: {evs['best']:.0%}")
-    ax.axhline(0.8, color="grey", ls="--", lw=1, label="target 80%")
+    for r in results:
+        d = runs / f"{tag}_{r['arm']}_s{r['seed']}"
+        if not (d / "metrics.csv").exists():
+            continue
+        rows = [x for x in csv.DictReader(open(d / "metrics.csv")) if x["eval_success_rate"] != ""]
+        line, = ax.plot([float(x["wall_time"]) / 60 for x in rows], [float(x["eval_success_rate"]) for x in rows],
+                        "o-", ms=3, label=f"{r['arm']} seed {r['seed']} (selection seeds)")
+        ax.plot([r["phases"]["wall_time_min"]], [r["test"]["success_rate"]], "*", ms=12, color=line.get_color(),
+                label=f"  final, {r['test']['episodes']} test seeds: {r['test']['success_rate']:.1%}")
+    ax.axhline(0.92, color="grey", ls="--", lw=1, label="target 92%")
     ax.set_xlabel("wall-clock minutes (demos + BC + PPO, 2 CPU cores)")
     ax.set_ylabel("success rate (full profile)")
     ax.set_ylim(-0.02, 1.02)
-    ax.set_title("GraspDice-v1 from the wrist camera: default s2r train recipe")
-    ax.legend(fontsize=8, loc="lower left")
-    savefig(fig, args.out)
-    res = dict(curve=pts, final_success=evs["latest"], best_checkpoint_success=evs["best"], final_episodes=args.episodes,
-               final_success_first100=first100["latest"], best_checkpoint_success_first100=first100["best"],
-               wall_time_min=summary["wall_time_min"], png=str(args.out))
-    for m, s in pts:
-        print(f"{m:6.1f} min  held-out success {s:.2f}")
-    print(f"final policy on {args.episodes} further held-out seeds: {evs['latest']:.2f}; "
-          f"best.pt (picked by the 20-seed evals): {evs['best']:.2f}; on the first 100 of them: "
-          f"{first100['latest']:.2f} / {first100['best']:.2f}")
-    print(json.dumps(res))
+    ax.set_title("GraspDice-v1 from the wrist camera: s2r train")
+    ax.legend(fontsize=7, loc="lower right")
+    savefig(fig, out)
+
+
+def main() -> None:
+    argv = sys.argv[1:]
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    argv = argv[:argv.index("--")] if "--" in argv else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--compare", action="store_true", help="also the pg_coef=0 (DAgger-only) ablation")
+    ap.add_argument("--arm", choices=list(ARMS), action="append", help="only these arms (default: every arm asked)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--episodes", type=int, default=300, help="test episodes per arm (300: +-3 points at 90%%)")
+    ap.add_argument("--tag", default="default", help="names the runs and result files (a protocol, e.g. short)")
+    ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "learning")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
+    args = ap.parse_args(argv)
+    args.train_args = extra
+    arms = args.arm or (list(ARMS) if args.compare else ["recipe"])
+    results = [run_arm(args, arm, seed) for seed in args.seeds for arm in arms]
+    for r in results:
+        f, t = r["phases"], r["test"]
+        print(f"{r['arm']:12s} seed {r['seed']}: {t['successes']}/{t['episodes']} = {t['success_rate']:.1%} "
+              f"(95% {t['ci95'][0]:.1%}-{t['ci95'][1]:.1%}); demos {f['demos']['episodes']} episodes "
+              f"({f['demos']['decisions']} decisions), BC {f['bc']['steps']} steps, critic warm-up "
+              f"{f['critic_warmup']['updates']} updates, fine-tuning {f['fine_tuning']['updates']} updates "
+              f"({f['fine_tuning']['decisions']} decisions), surrogate on in {_pct(f['fine_tuning']['surrogate_share'])}"
+              f" of them, critic EV {_num(f['fine_tuning']['explained_variance_mean'])} (held-out "
+              f"{_num(f['fine_tuning']['eval_explained_variance_mean'])}); {f['wall_time_min']:.1f} min")
+    by = {(r["arm"], r["seed"]): r["test"]["success_rate"] for r in results}
+    for seed in args.seeds:
+        if ("recipe", seed) in by and ("dagger_only", seed) in by:
+            print(f"seed {seed}: recipe - dagger_only = {100 * (by['recipe', seed] - by['dagger_only', seed]):+.1f} points")
+    plot(results, args.runs, args.tag, args.out)
+    print(json.dumps(dict(results=[{k: r[k] for k in ("arm", "seed", "test", "phases")} for r in results])))
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{x:.0%}"
+
+
+def _num(x) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
 
 
 if __name__ == "__main__":

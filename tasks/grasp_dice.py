@@ -108,12 +108,40 @@ class GraspDiceEnv(BaseEnv):
             else:
                 randomization = load_profile(randomization)
         self.randomizer = randomization
+        self.episode_anchor, self.episode_index, self._scene = 0, 0, None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     def reset(self, seed=None, options=None):
-        # the randomizers number the episodes that follow a seeded reset (see RandomizerSet._episode_key)
+        """A seeded reset starts episode (seed, 0); the seedless resets after it (a vector env's auto-resets) are
+        (seed, 1), (seed, 2), ... The scene (dice edge, distractor shapes) is a function of that key alone (see
+        scene_key), so an episode is the same whatever ran before it, whatever the worker count or order."""
         self._seeded_reset = seed is not None
+        if seed is not None:
+            self.episode_anchor, self.episode_index = int(np.atleast_1d(seed)[0]), 0
+        else:
+            self.episode_index += 1
+        key = self.scene_key()
+        options = dict(options or {})
+        if key != self._scene:
+            options["reconfigure"] = True
+        self._scene = key  # before the reconfiguration: the randomizers' scene draws read it
         return super().reset(seed=seed, options=options)
+
+    def scene_key(self) -> tuple[int, int]:
+        """(seed // B, index // B), B = the object axis's reconfigure_every: the seeds of a block of B share one
+        scene, and a long run of auto-resets moves to the next scene every B episodes (as ManiSkill's
+        reconfiguration_freq would, but keyed by the episode instead of by the count of resets in this process).
+        No scene-level randomization: one scene for every episode."""
+        obj = self.randomizer.get("object") if self.randomizer is not None else None
+        if obj is None or not obj.enabled:
+            return (0, 0)
+        b = max(1, int(obj.settings["reconfigure_every"]))
+        return (self.episode_anchor // b, self.episode_index // b)
+
+    def scene_seed(self) -> int:
+        """The seed of this episode's scene draws (RandomizerSet.on_load_scene)."""
+        block, sub = self._scene if self._scene is not None else (0, 0)
+        return int(np.random.default_rng([block & 0xFFFFFFFF, sub, 91]).integers(2**31))
 
     # -------------------------------------------------------------------------- #
     # Configuration
@@ -296,11 +324,14 @@ class GraspDiceEnv(BaseEnv):
         return info
 
     def privileged_state(self, is_grasped: torch.Tensor) -> torch.Tensor:
-        """What a critic or an expert may know and the actor may not: dice pose, tcp->dice, dice size, grasp."""
+        """What a critic or an expert may know and the actor may not (contract.PRIV): dice pose, tcp->dice, dice
+        size, grasp, gripper opening, the share of the episode left."""
         tcp_to_dice = self.dice.pose.p - self.agent.tcp_pose.p
+        limit = getattr(self.spec, "max_episode_steps", None) or EnvConfig.max_episode_steps
+        time_left = (1.0 - self.elapsed_steps.float() / limit).clamp(0.0, 1.0)
         return torch.cat([
             self.dice.pose.raw_pose, tcp_to_dice, 2 * self.dice_half_size[:, None].float(),
-            is_grasped[:, None].float(), self.agent.gripper_opening()[:, None],
+            is_grasped[:, None].float(), self.agent.gripper_opening()[:, None], time_left[:, None],
         ], dim=1)
 
     def _get_obs_extra(self, info: dict):

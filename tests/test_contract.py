@@ -21,7 +21,7 @@ def make(**kw):
 
 
 def test_layouts_are_named_and_sliced():
-    assert len(contract.STATE) == 16 and len(contract.PRIV) == 13 and len(contract.ACTION) == 7
+    assert len(contract.STATE) == 16 and len(contract.PRIV) == 14 and len(contract.ACTION) == 7
     assert contract.PRIV.slice("tcp_to_dice") == slice(7, 10)
     assert contract.STATE.slice("tcp_pose") == slice(9, 16)
     assert contract.STATE.index("tcp_pose.qw") == 12

@@ -98,6 +98,50 @@ def test_eval_of_bundle_equals_eval_of_checkpoint(bundle, tmp_path):
     assert np.allclose(a["returns"], b["returns"], atol=1e-4)
 
 
+def test_a_seed_alone_gives_what_it_gave_inside_a_longer_evaluation(bundle, tmp_path):
+    """Episode seed k replayed alone in one worker is the episode it was inside a 2-worker evaluation of
+    several seeds (crossing a scene block boundary at 2,000,025)."""
+    first, n = 2_000_021, 6
+    runs = {}
+    for name, seed, episodes, workers in (("batch", first, n, 2), ("alone", first + 4, 1, 1)):
+        out = tmp_path / f"{name}.json"
+        r = run_cli("eval", "--checkpoint", str(bundle.parent / "ckpt.pt"), "--episodes", str(episodes), "--seed",
+                    str(seed), "--num-envs", str(workers), "--out", str(out))
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert "95% interval" in r.stdout
+        runs[name] = json.loads(out.read_text())
+    # the same episode: same scene and start, same outcome; the return to float noise (a batch of 2 through the
+    # network rounds differently from a batch of 1), where another dice or start differs in the first digits
+    alone, batch = runs["alone"], runs["batch"]
+    assert alone["successes"] == [batch["successes"][4]] and alone["lengths"] == [batch["lengths"][4]]
+    assert alone["returns"][0] == pytest.approx(batch["returns"][4], rel=1e-4)
+    others = [r for i, r in enumerate(batch["returns"]) if i != 4]
+    assert max(abs(r - batch["returns"][4]) for r in others) > 1e-2  # episodes differ: the check means something
+
+
+def test_seed_ranges_do_not_overlap_and_each_default_lies_in_its_own():
+    from s2r.config import SEEDS
+    from s2r.evaluate import EvalConfig, wilson_interval
+    from s2r.export import ExportConfig
+    from s2r.train.config import TrainConfig
+
+    ranges = [SEEDS.train, SEEDS.selection, SEEDS.test, SEEDS.reference]
+    for i, a in enumerate(ranges):
+        for b in ranges[i + 1:]:
+            assert a.stop <= b.start or b.stop <= a.start, (a, b)
+    assert TrainConfig(run_dir=ROOT / "unused").eval_seed in SEEDS.selection
+    assert EvalConfig.seed in SEEDS.test and ExportConfig.reference_seed in SEEDS.reference
+    seeds = {SEEDS.train_rollout(s, u, i, 2) for s in (0, 1) for u in range(2000) for i in (0, 1)}
+    seeds |= {SEEDS.demo(s, c, i, 2) for s in (0, 1) for c in range(100) for i in (0, 1)}
+    assert all(x in SEEDS.train for x in seeds)
+    # a worker's rollouts keep one scene (block of 25 seeds) for 5 updates, then move on
+    assert len({SEEDS.train_rollout(0, u, 0, 2) // 25 for u in range(5)}) == 1
+    assert len({SEEDS.train_rollout(0, u, 0, 2) // 25 for u in range(10)}) == 2
+    # the Wilson interval against its textbook values
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(92, 100) == pytest.approx((0.8500, 0.9589), abs=1e-4)
+
+
 def _copy(bundle, tmp_path, name):
     d = tmp_path / name
     shutil.copytree(bundle, d)

@@ -138,8 +138,8 @@ def test_object_alone_changes_dice_within_range_read_back(baseline):
     env = make("full", "object", obs_mode="state")
     r = env.unwrapped.randomizer.get("object").ranges
     sizes, masses = [], []
-    for seed in range(6):
-        env.reset(seed=seed, options=dict(reconfigure=True))
+    for seed in range(0, 150, 25):  # one per scene block: the dice edge is a scene draw
+        env.reset(seed=seed)
         u = env.unwrapped
         body = u.dice._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
         half = np.asarray(body.collision_shapes[0].half_size)
@@ -186,6 +186,31 @@ def test_same_seed_same_samples_and_pixels():
         act = np.full(a.action_space.shape, 0.1, np.float32)
         sa, sb = a.step(act)[0], b.step(act)[0]  # the first rollout step too
         assert torch.equal(sa["sensor_data"]["hand_camera"]["rgb"], sb["sensor_data"]["hand_camera"]["rgb"])
+    a.close()
+    b.close()
+
+
+def test_a_seed_gives_its_scene_whatever_ran_before():
+    """Seed s's scene (dice edge, distractors) and first frame are the same after any history; the seeds of one
+    block of reconfigure_every (25) share a scene, and seedless resets move to the next scene every 25 episodes."""
+    a, b = make("full"), make("full")
+    for seed in (40, None, 913):
+        a.reset(seed=seed)
+    oa, ia = a.reset(seed=57)
+    ob, ib = b.reset(seed=57)
+    assert torch.equal(oa["sensor_data"]["hand_camera"]["rgb"], ob["sensor_data"]["hand_camera"]["rgb"])
+    assert json.dumps(ia["randomization"], default=str) == json.dumps(ib["randomization"], default=str)
+    edge = float(a.unwrapped.dice_sizes[0])
+    a.reset(seed=74)
+    assert float(a.unwrapped.dice_sizes[0]) == edge  # 50-74: one block
+    a.reset(seed=75)
+    assert float(a.unwrapped.dice_sizes[0]) != edge
+    b.reset(seed=57)
+    edges = []
+    for _ in range(25):
+        b.reset()
+        edges.append(float(b.unwrapped.dice_sizes[0]))
+    assert edges[:24] == [edge] * 24 and edges[24] != edge  # auto-resets 1-24 in the scene, the 25th moves on
     a.close()
     b.close()
 

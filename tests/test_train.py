@@ -14,7 +14,7 @@ import torch
 from conftest import ROOT, run_cli
 from s2r.train.losses import clipped_surrogate, compute_gae
 
-TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--demo-chunk", "1", "--bc-epochs", "1",
+TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--demo-chunk", "1", "--bc-epochs", "1", "--critic-warmup", "1",
         "--eval-episodes", "2", "--eval-every", "2", "--checkpoint-every", "1", "--no-tensorboard"]
 
 
@@ -142,6 +142,8 @@ def test_train_refuses_bad_input_in_one_line(tmp_path):
 
 
 WALL_CLOCK = {"wall_time", "sps", "rollout_sps", "eval_time"}
+STRICT = {"global_step", "update", "success_rate", "episode_return", "episode_length", "episodes", "eval_success_rate",
+          "policy_loss", "value_loss", "bc_loss", "entropy", "pg_weight", "surrogate_share", "bc_coef", "learning_rate"}
 
 
 def _run_until(args, log, until, what):
@@ -198,8 +200,10 @@ def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterr
             if a[k] == "" or b[k] == "":
                 assert a[k] == b[k], (a["update"], k)
             else:
-                # 1e-4: multithreaded reductions reorder sums; approx_kl (a difference of near-equal terms) shows it
-                assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-4, abs=1e-6), (a["update"], k)
+                # float noise between processes: 1e-4 on the losses, returns and successes; 1e-2 on the statistics
+                # that amplify it (approx_kl: a mean of (r - 1) - log r; explained variances: 1 - a ratio)
+                rel = 1e-4 if k in STRICT else 1e-2
+                assert float(a[k]) == pytest.approx(float(b[k]), rel=rel, abs=1e-6), (a["update"], k)
     assert len(list((d / "dagger").glob("*.npz"))) == 3  # the aggregate set's chunks, one per update
     ca, cb = (torch.load(x / "checkpoints" / "latest.pt", weights_only=False) for x in (d, tiny_runs[0]))
     for key in ("model", "online"):

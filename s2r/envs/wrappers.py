@@ -3,7 +3,7 @@
     rgb     uint8 [H, W, 3]      the wrist camera (what a robot logs)
     depth   uint16 [H, W, 1]     depth in mm (only with rgbd)
     state   float32 [16]         proprioception a real Gen3 reports (contract.STATE)
-    priv    float32 [13]         privileged state for the asymmetric critic, never the actor's input (contract.PRIV)
+    priv    float32 [14]         privileged state for the asymmetric critic, never the actor's input (contract.PRIV)
     expert  float32 [7]          the scripted expert's action here (BC labels, teacher interventions; contract.ACTION)
 """
 

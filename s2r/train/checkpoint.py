@@ -35,6 +35,9 @@ class Progress:
     """the critic's explained variance, smoothed over updates: PPO's gradient waits for a critic"""
     last_eval: Optional[float] = None
     wall_offset: float = 0.0
+    tuning_updates: int = 0
+    """fine-tuning updates (after the critic's warm-up) so far, and how many had the surrogate on"""
+    surrogate_updates: int = 0
 
 
 class Checkpoints:
@@ -62,7 +65,8 @@ class Checkpoints:
         save_checkpoint(self.dir / name, dict(
             model=ln.policy.state_dict(), optimizer=ln.optimizer.state_dict(), update=update,
             global_step=p.global_step, rng=rng_state(), adr=ln.adr.state_dict() if ln.adr else None, best=p.best,
-            ev_ema=p.ev_ema, config=to_dict(self.cfg), wall_time=p.wall_offset + time.time() - self.t_start,
+            ev_ema=p.ev_ema, tuning_updates=p.tuning_updates, surrogate_updates=p.surrogate_updates,
+            config=to_dict(self.cfg), wall_time=p.wall_offset + time.time() - self.t_start,
             eval_success_rate=p.last_eval,
             **(dict(online=ln.agent.state_dict()) if ln.policy is not ln.agent else {})))
 
@@ -80,6 +84,7 @@ class Checkpoints:
         print(f"resumed {self.dir.parent} from {path.name} at update {ckpt['update']} (step {ckpt['global_step']})")
         return Progress(update=ckpt["update"], global_step=ckpt["global_step"], best=ckpt.get("best", -1.0),
                         ev_ema=ckpt.get("ev_ema", 0.0), last_eval=ckpt.get("eval_success_rate"),
+                        tuning_updates=ckpt.get("tuning_updates", 0), surrogate_updates=ckpt.get("surrogate_updates", 0),
                         wall_offset=ckpt["wall_time"])
 
 

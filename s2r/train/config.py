@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Optional
 
-from s2r.config import EnvConfig, EnvFlags, Flat, to_dict
+from s2r.config import SEEDS, EnvConfig, EnvFlags, Flat, to_dict
 from s2r.models import ModelConfig
 
 ModelFlags = Annotated[ModelConfig, Flat] if Flat is not None else ModelConfig
@@ -86,6 +86,10 @@ class TrainConfig:
     """the surrogate counts (weight pg_coef) only while the critic's explained variance, smoothed over updates
     (EMA 0.9), is at least this: a critic that cannot fit values gives noise for advantages (the seed's failure);
     until then the updates are BC on demos and relabelled visits (DAgger) and value regression (0: always on)"""
+    critic_warmup: int = 8
+    """the first PPO updates fit only the critic, on the cloned policy's own rollouts (the actor is frozen), so its
+    explained variance can pass pg_gate when fine-tuning begins instead of the surrogate waiting on a critic that
+    starts from nothing"""
     gated_rollouts: Literal["sample", "mean"] = "mean"
     """how the learner acts in the rollouts while the surrogate is gated off (the updates are then DAgger): sample
     (PPO's exploration noise) or mean (the deterministic action evaluation uses, so the expert labels the states
@@ -111,8 +115,9 @@ class TrainConfig:
     eval_every: int = 10
     """updates between evaluations on held-out seeds"""
     eval_episodes: int = 20
-    eval_seed: int = 1_000_000
-    """held-out seeds start here (training seeds are below)"""
+    eval_seed: int = SEEDS.selection.start
+    """the held-out evaluations that pick best.pt run on seeds from here (s2r.config.SEEDS: apart from training's
+    and from the test seeds results are reported on)"""
     checkpoint_every: int = 5
     """updates between checkpoints (and one at the end, and the best by evaluation)"""
     torch_threads: int = 2

@@ -33,7 +33,7 @@ from .config import TrainConfig, to_dict
 from .dagger import AggregateSet
 from .logger import Logger
 from .losses import Diverged, Weights, compute_gae, explained_variance, ppo_update
-from .rollout import Rollout, bootstrap_value
+from .rollout import CriticProbe, Rollout, bootstrap_value
 from .warm_start import behaviour_cloned, demonstrations, make_adr
 
 
@@ -88,15 +88,18 @@ def run(cfg: TrainConfig) -> dict:
     try:
         for update in log.bar(p.update + 1, num_updates):
             if cfg.time_limit_min and (p.wall_offset + time.time() - t_start) / 60 > cfg.time_limit_min:
-                print(f"time limit {cfg.time_limit_min} min reached at update {update - 1}")
+                print(f"time limit {cfg.time_limit_min} min reached at update {update - 1}: the budget was cut to "
+                      f"{p.global_step} of {num_updates * batch_size} decisions (a slower machine trains less; "
+                      "raise --time-limit-min to spend the whole budget)")
                 break
             t0 = time.time()
             row = train_update(cfg, ln, envs, rollout, dagger, p, update, num_updates)
             row["sps"] = batch_size / (time.time() - t0)  # rollout + update: the training loop's throughput
             t1 = time.time()
-            row["eval_success_rate"] = ""
+            row["eval_success_rate"] = row["eval_explained_variance"] = ""
             if update % max(1, cfg.eval_every) == 0 or update == num_updates:
-                row["eval_success_rate"] = held_out(cfg, ln, envs, ckpts, log, p, update, t_start)
+                row["eval_success_rate"], row["eval_explained_variance"] = held_out(cfg, ln, envs, ckpts, log, p,
+                                                                                    update, t_start)
             row.update(eval_time=time.time() - t1, wall_time=p.wall_offset + time.time() - t_start)
             log.update_row(row)
             if ln.adr is not None:
@@ -111,7 +114,8 @@ def run(cfg: TrainConfig) -> dict:
     finally:
         envs.close()
         log.close()
-    summary = dict(run_dir=str(run_dir), global_step=p.global_step, best_eval_success=p.best,
+    summary = dict(run_dir=str(run_dir), global_step=p.global_step, budget_steps=num_updates * batch_size,
+                   budget_cut_by_time_limit=p.global_step < num_updates * batch_size, best_eval_success=p.best,
                    last_eval_success=p.last_eval, wall_time_min=(p.wall_offset + time.time() - t_start) / 60,
                    checkpoint=str(ckpts.latest))
     write_json(run_dir / "summary.json", summary)
@@ -125,9 +129,10 @@ def train_update(cfg: TrainConfig, ln: Learner, envs, rollout: Rollout, dagger: 
     frac = 1.0 - (update - 1.0) / num_updates
     # the clipped surrogate only once the critic explains enough of the returns: before that its advantages are
     # noise, and their gradient (~1/std the BC term's) walked the cloned policy off
-    w = Weights(pg=cfg.pg_coef if p.ev_ema >= cfg.pg_gate else 0.0,
+    warmup = update <= cfg.critic_warmup  # the critic alone learns, from the cloned policy's rollouts
+    w = Weights(pg=cfg.pg_coef if p.ev_ema >= cfg.pg_gate and not warmup else 0.0,
                 bc=cfg.bc_coef_final + (cfg.bc_coef - cfg.bc_coef_final) * frac,
-                lr=frac * cfg.learning_rate if cfg.anneal_lr else cfg.learning_rate)
+                lr=frac * cfg.learning_rate if cfg.anneal_lr else cfg.learning_rate, actor=not warmup)
     ln.optimizer.param_groups[0]["lr"] = w.lr
 
     # ---- rollout (sampling PPO's noise, or acting with the mean while the surrogate is gated off)
@@ -151,24 +156,31 @@ def train_update(cfg: TrainConfig, ln: Learner, envs, rollout: Rollout, dagger: 
     ev = explained_variance(batch["returns"], batch["values"])
     if np.isfinite(ev):
         p.ev_ema = 0.9 * p.ev_ema + 0.1 * ev
+    if not warmup:
+        p.tuning_updates += 1
+        p.surrogate_updates += w.pg > 0
     mean = lambda xs: float(np.mean(xs)) if xs else float("nan")  # noqa: E731
     return dict(global_step=p.global_step, update=update, rollout_sps=batch_size / t_rollout,
                 success_rate=mean(eps.successes), episode_return=mean(eps.returns),
                 episode_length=mean(eps.lengths), episodes=len(eps.successes), clipfrac=clipfrac,
                 explained_variance=ev, explained_variance_ema=p.ev_ema, pg_weight=w.pg, bc_coef=w.bc,
-                learning_rate=w.lr, adr_progress=ln.adr.progress() if ln.adr else "", **stats)
+                learning_rate=w.lr, adr_progress=ln.adr.progress() if ln.adr else "", critic_warmup=int(warmup),
+                surrogate_share=p.surrogate_updates / p.tuning_updates if p.tuning_updates else "", **stats)
 
 
 def held_out(cfg: TrainConfig, ln: Learner, envs, ckpts: Checkpoints, log, p: Progress, update: int,
              t_start: float) -> float:
-    """Evaluate the policy on the held-out seeds; keep it as best.pt when it beats the best so far."""
-    sr = p.last_eval = evaluate(agent_policy(ln.policy), envs, cfg.eval_episodes, cfg.eval_seed)["success_rate"]
+    """Evaluate the policy on the selection seeds (its critic's explained variance beside); keep it as best.pt
+    when it beats the best so far. Returns (success rate, the critic's explained variance there)."""
+    probe = CriticProbe(ln.policy, cfg.gamma)
+    ev = evaluate(agent_policy(ln.policy), envs, cfg.eval_episodes, cfg.eval_seed, on_step=probe.step)
+    sr = p.last_eval = ev["success_rate"]
     print(f"update {update} step {p.global_step} {(p.wall_offset + time.time() - t_start) / 60:.1f} min: "
-          f"held-out success {sr:.2f}", flush=True)
+          f"held-out success {sr:.2f}, critic explained variance {probe.explained_variance():.2f}", flush=True)
     if sr > p.best:
         p.best = sr
         ckpts.save("best.pt", ln, p, update)
-    return sr
+    return sr, probe.explained_variance()
 
 
 def ema_step(policy: ActorCritic, agent: ActorCritic, decay: float) -> None:

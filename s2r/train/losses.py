@@ -118,6 +118,8 @@ class Weights:
     pg: float
     bc: float
     lr: float
+    actor: bool = True
+    """False: only the critic learns (the warm-up that fits values before the surrogate may count)"""
 
 
 def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfig, w: Weights):
@@ -146,7 +148,9 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
         sel = ~mb["learner"]
         bc = bc + F.mse_loss(mean[sel], mb["expert"][sel].clamp(-1, 1))
     loss = w.pg * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + w.bc * bc
-    if cfg.aux_coef:
+    if not w.actor:  # the critic reads the features detached: this gradient reaches the critic alone
+        loss = cfg.vf_coef * v_loss
+    elif cfg.aux_coef:
         loss = loss + cfg.aux_coef * aux_loss(agent, feat, mb["priv"], mb["state"], mb["visible"])
     ctx_loss = torch.zeros(())
     if agent.context is not None:

@@ -7,13 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from s2r.config import SEEDS
 from s2r.envs.vector import final_infos, to_torch
 from s2r.models import ActorCritic, decide, image_input
 
 from .config import TrainConfig
 
 
-def collect_demos(envs, episodes: int, seed: int, use_depth: bool, noise: float = 0.0,
+def collect_demos(envs, episodes: int, seed, use_depth: bool, noise: float = 0.0,
                   noise_prob: float = 0.0, bar=None) -> dict[str, np.ndarray]:
     """Run the expert (privileged state) in the workers from one seeded reset; keep what the actor sees and the
     expert's actions. With ``noise``, a ``noise_prob`` share of the episodes executes noisy actions (DART); labels
@@ -23,8 +24,9 @@ def collect_demos(envs, episodes: int, seed: int, use_depth: bool, noise: float 
     own_bar = bar is None
     bar = tqdm(total=episodes, desc="demos", unit="ep") if own_bar else bar
     buf = {k: [] for k in ("rgb", "state", "priv", "expert", "visible") + (("depth",) if use_depth else ())}
-    obs, info = envs.reset(seed=seed)
-    rng = np.random.default_rng([seed, 17])
+    seeds = [seed] * envs.num_envs if isinstance(seed, int) else list(seed)
+    obs, info = envs.reset(seed=seeds)
+    rng = np.random.default_rng([seeds[0], 17])
     noisy = rng.random(envs.num_envs) < noise_prob
     done_eps, wins = 0, 0
     visible = np.ones(envs.num_envs, bool)
@@ -76,7 +78,7 @@ class Rollout:
         cfg = self.cfg
         N = cfg.num_envs
         rng = np.random.default_rng([cfg.seed, update])
-        next_obs, _ = envs.reset(seed=[int(s) for s in rng.integers(0, 10**6, N)])
+        next_obs, _ = envs.reset(seed=[SEEDS.train_rollout(cfg.seed, update, i, N) for i in range(N)])
         next_done, next_visible = torch.zeros(N), torch.ones(N, dtype=torch.bool)
         is_teacher = rng.random(N) < cfg.disturbance_prob
         ret_acc, len_acc, eps = np.zeros(N), np.zeros(N, int), Episodes()
@@ -95,7 +97,10 @@ class Rollout:
             self.actions[step], self.teacher[step] = action, torch.as_tensor(is_teacher)
             next_obs, reward, term, trunc, info = envs.step(action.clamp(-1, 1).numpy())
             done = term | trunc
-            self.rewards[step] = torch.as_tensor(reward, dtype=torch.float32)
+            # a time limit is not an end: the truncated episode's value goes on from its final observation
+            # (ManiSkill's ppo_rgb.py does the same), so its last target is not its reward alone
+            self.rewards[step] = torch.as_tensor(reward, dtype=torch.float32) + cfg.gamma * truncated_value(
+                agent, info, trunc & ~term)
             next_done = torch.as_tensor(done, dtype=torch.float32)
             next_visible = torch.as_tensor(np.asarray(info.get("dice_visible", np.ones(N, bool)), bool))
             ret_acc += reward
@@ -120,7 +125,47 @@ class Rollout:
         return b
 
 
+def truncated_value(agent: ActorCritic, info: dict, truncated: np.ndarray) -> torch.Tensor:
+    """V(final observation) for the envs whose episode was truncated in this step (SAME_STEP autoreset keeps it
+    under info["final_obs"]), 0 elsewhere."""
+    out = torch.zeros(len(truncated))
+    idx = np.flatnonzero(truncated)
+    if len(idx) == 0 or "final_obs" not in info:
+        return out
+    fo = info["final_obs"]  # a dict of arrays (AsyncVectorEnv) or an array of per-env dicts (SyncVectorEnv)
+    per_env = [({k: v[i] for k, v in fo.items()} if isinstance(fo, dict) else fo[i]) for i in idx]
+    final = {k: np.stack([o[k] for o in per_env]) for k in ("rgb", "state", "priv", "depth") if k in per_env[0]}
+    out[torch.as_tensor(idx)] = bootstrap_value(agent, final)
+    return out
+
+
 def bootstrap_value(agent: ActorCritic, next_obs: dict) -> torch.Tensor:
     with torch.no_grad():
         o = to_torch(next_obs)
         return agent.value(agent.features(image_input(o)), o["state"], o["priv"])
+
+
+class CriticProbe:
+    """The critic's explained variance on held-out evaluation episodes: V(s_t) against the discounted return that
+    followed (bootstrapped at a time limit, as the training targets are). Pass ``step`` to evaluate's on_step."""
+
+    def __init__(self, agent: ActorCritic, gamma: float):
+        self.agent, self.gamma = agent, gamma
+        self.values, self.returns, self._open = [], [], {}
+
+    def step(self, o: dict, reward, term, trunc, info: dict, running) -> None:
+        with torch.no_grad():
+            v = self.agent.value(self.agent.features(image_input(o)), o["state"], o["priv"]).numpy()
+        tail = truncated_value(self.agent, info, trunc & ~term).numpy()
+        for i in np.flatnonzero(running):
+            self._open.setdefault(i, []).append((float(v[i]), float(reward[i])))
+            if term[i] or trunc[i]:
+                g = float(tail[i])  # 0 unless truncated
+                for value, r in reversed(self._open.pop(i)):
+                    g = r + self.gamma * g
+                    self.values.append(value)
+                    self.returns.append(g)
+
+    def explained_variance(self) -> float:
+        y, v = np.asarray(self.returns), np.asarray(self.values)
+        return float("nan") if len(y) < 2 or y.var() == 0 else float(1 - (y - v).var() / y.var())

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from s2r.config import SEEDS
 from s2r.envs.vector import to_torch
 from s2r.errors import UserError
 from s2r.evaluate import agent_policy, evaluate
@@ -39,8 +40,8 @@ def demonstrations(cfg: TrainConfig, envs, run_dir: Path) -> dict[str, torch.Ten
             bar.update(n)
             continue
         # each chunk from its own seeded reset and noise stream: the same chunk whether or not the run was killed
-        parts.append(collect_demos(envs, n, cfg.seed + 10_000 + c * cfg.num_envs, cfg.env.use_depth,
-                                   cfg.demo_noise, cfg.demo_noise_prob, bar=bar))
+        seeds = [SEEDS.demo(cfg.seed, c, i, cfg.num_envs) for i in range(cfg.num_envs)]
+        parts.append(collect_demos(envs, n, seeds, cfg.env.use_depth, cfg.demo_noise, cfg.demo_noise_prob, bar=bar))
         write_npz(f, parts[-1])
     bar.close()
     demos = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
