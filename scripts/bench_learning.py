@@ -48,7 +48,7 @@ def train(run_dir: Path, seed: int, flags: list[str]) -> list[str]:
     if (run_dir / "summary.json").exists():
         return cmd
     resume = ["--resume"] if (run_dir / "config.json").exists() else []
-    subprocess.run([sys.executable, "-m", *cmd[1:], *resume], check=True, cwd=ROOT)
+    subprocess.run([sys.executable, "-m", "s2r", *cmd[1:], *resume], check=True, cwd=ROOT)
     return cmd
 
 
