@@ -1,0 +1,38 @@
+"""The gap metrics and the transfer statistics against values worked out by hand (numpy only, fast)."""
+
+import numpy as np
+import pytest
+
+from s2r.gap import frechet, kid, mmrv, pearson, spearman
+
+
+def test_frechet_of_two_gaussians_with_known_moments():
+    # ||(3, 4)||^2 + tr(I + 4I - 2 (I 4I)^1/2) = 25 + (2 + 8 - 8) = 27
+    assert frechet(np.zeros(2), np.eye(2), np.array([3.0, 4.0]), 4 * np.eye(2)) == pytest.approx(27.0)
+    # non-diagonal, same rotation for both: the 1-D formula per principal axis, (s1 - s2)^2 summed: (1-2)^2 + (3-1)^2
+    r = np.array([[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]])
+    c1, c2 = r @ np.diag([1.0, 9.0]) @ r.T, r @ np.diag([4.0, 1.0]) @ r.T
+    assert frechet(np.zeros(2), c1, np.zeros(2), c2) == pytest.approx(1.0 + 4.0)
+    assert frechet(np.ones(3), np.eye(3), np.ones(3), np.eye(3)) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_kid_is_near_zero_within_a_distribution_and_clearly_above_it_for_a_shift():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(400, 8)), rng.normal(size=(400, 8))
+    same, same_std = kid(a, b)
+    shifted, _ = kid(a, b + 1.0)
+    assert abs(same) < 3 * same_std + 0.01
+    assert shifted > 20 * max(abs(same), same_std)
+    assert np.isnan(kid(a[:1], b)[0])  # one frame: undefined
+
+
+def test_pearson_spearman_and_mmrv_on_small_tables():
+    assert pearson([1, 2, 3], [2, 4, 7]) == pytest.approx(5 / np.sqrt(2 * 38 / 3))  # 0.9934
+    proxy, success = [0.9, 0.5, 0.7, 0.1], [0.8, 0.6, 0.4, 0.2]
+    # ranks (4, 2, 3, 1) vs (4, 3, 2, 1): sum d^2 = 2, rho = 1 - 6 * 2 / (4 * 15)
+    assert spearman(proxy, success) == pytest.approx(0.8)
+    # the one misordered pair is (1, 2), apart by 0.2 in success: worst violations (0, .2, .2, 0) -> mean 0.1
+    assert mmrv(proxy, success) == pytest.approx(0.1)
+    assert mmrv(success, success) == 0.0
+    assert spearman([1, 1, 2], [1, 2, 3]) == pytest.approx(np.sqrt(3) / 2)  # ties share rank 1.5
+    assert np.isnan(pearson([1, 1], [1, 2]))
