@@ -87,6 +87,30 @@ def test_replay_cli_reports_each_topic_and_writes_actions(bundle, tmp_path):
     sc = scan(out / "replay.mcap")
     assert "/s2r/policy_action" in sc.topics and "/a/image_raw" in sc.topics
     assert "report.md" in [p.name for p in out.iterdir()]
+    # the OOD score per frame beside the actions, and a Foxglove layout whose every topic is in replay.mcap
+    from mcap.reader import make_reader
+
+    from s2r.deploy.foxglove import topics_of
+
+    ood = {}
+    with open(out / "replay.mcap", "rb") as fh:
+        for _, ch, msg in make_reader(fh).iter_messages(topics=[t for t in sc.topics if t.startswith("/s2r/ood")]):
+            body = json.loads(msg.data)
+            ood.setdefault(body["camera_topic"], []).append(body["ood"])
+    assert {k: len(v) for k, v in ood.items()} == {"/a/image_raw": 5, "/b/image/compressed": 5}
+    assert all(np.isfinite(v).all() and min(v) >= 0 for v in ood.values())
+    assert by["/a/image_raw"]["gap"]["ood"]["mean"] == pytest.approx(np.mean(ood["/a/image_raw"]), rel=1e-5)
+    named = topics_of(json.loads((out / "foxglove_layout.json").read_text()))
+    assert {"/a/image_raw", "/b/image/compressed", "/s2r/ood_score", "/s2r/policy_action"} <= named <= set(sc.topics)
+
+
+def test_the_shipped_foxglove_layout_is_the_one_for_s2r_records_topics():
+    from s2r.deploy.foxglove import layout
+    from s2r.deploy.replayer import ACTION_TOPIC, OOD_TOPIC
+    from s2r.record import IMAGE_TOPIC
+
+    shipped = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
+    assert shipped == json.loads(json.dumps(layout({IMAGE_TOPIC: (ACTION_TOPIC, OOD_TOPIC)})))
 
 
 def test_topic_flag_picks_one_stream(bundle, tmp_path):

@@ -111,10 +111,11 @@ def run(cfg: ReplayConfig) -> dict:
         raise
     writer.close(keep=bool(files_out))
     rp.pool.shutdown()
-    return _write_reports(cfg, policy, rp, out, files_out, errors, time.time() - t0)
+    return _write_reports(cfg, policy, rp, out, files_out, errors, time.time() - t0, writer.cameras)
 
 
-def _write_reports(cfg: ReplayConfig, policy, rp, out: Path, files_out: list, errors: list, dt: float) -> dict:
+def _write_reports(cfg: ReplayConfig, policy, rp, out: Path, files_out: list, errors: list, dt: float,
+                   cameras: dict) -> dict:
     import csv
     import io
 
@@ -122,6 +123,7 @@ def _write_reports(cfg: ReplayConfig, policy, rp, out: Path, files_out: list, er
     from s2r.io import write_json, write_text
 
     from .figures import markdown_report
+    from .foxglove import layout as foxglove_layout
 
     if not files_out:
         raise UserError("; ".join(e["error"] for e in errors))
@@ -136,5 +138,7 @@ def _write_reports(cfg: ReplayConfig, policy, rp, out: Path, files_out: list, er
     write_text(out / "actions.csv", buf.getvalue())
     write_json(out / "report.json", report)
     write_text(out / "report.md", markdown_report(report))
+    if cfg.copy_camera and cameras:  # the layout for this replay.mcap's own topics
+        write_json(out / "foxglove_layout.json", foxglove_layout(cameras, len(policy.meta["action"]["layout"])))
     return dict(report=str(out / "report.json"), frames=frames, frames_per_s=report["frames_per_s"],
                 files=len(files_out), errors=len(errors))

@@ -22,6 +22,7 @@ from .decode import UnsupportedEncoding, compressed_size_hint, decode, frame_id,
 from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, pair_calibration, scan
 
 ACTION_TOPIC = "/s2r/policy_action"
+OOD_TOPIC = "/s2r/ood_score"
 
 
 @dataclass
@@ -159,7 +160,8 @@ class Replayer:
         acc.color.update(imgs[..., :3])
         acc.frames += len(imgs)
         acc.times.extend(t for t, _ in times)
-        return [(lt, t, a) for (t, lt), a in zip(times, acts)]
+        ood = self.ood(feats)  # the scorer is the bundle's (sim reference), so each frame's score is final here
+        return [(lt, t, a, o) for (t, lt), a, o in zip(times, acts, ood)]
 
     # ------------------------------------------------------------------ per file
     def _image_topics(self, path: Path, sc) -> dict:
@@ -254,10 +256,10 @@ class Replayer:
                                              f"({d['reason']})")
 
     def _emit(self, writer, ts: TopicState, rows: list) -> None:
-        for lt, t, a in rows:
+        for lt, t, a, ood in rows:
             self.csv_rows.append([ts.topic, t, *[f"{x:.6g}" for x in a]])
             if writer is not None:
-                writer.write_action(ts.topic, lt, t, a)
+                writer.write_action(ts.topic, lt, t, a, ood)
 
     # ------------------------------------------------------------------ metrics and figures
     def topic_report(self, ts: TopicState, intr, logged, joint_state_msgs, out_dir: Path, path: Path) -> dict:
@@ -361,7 +363,13 @@ class OutputLog:
         self.action_schema = self.w.register_schema(name="s2r.PolicyAction", encoding="jsonschema", data=json.dumps({
             "type": "object", "properties": {"camera_topic": {"type": "string"}, "stamp_ns": {"type": "integer"},
                                              "action": {"type": "array", "items": {"type": "number"}}}}).encode())
+        self.ood_schema = self.w.register_schema(name="s2r.OODScore", encoding="jsonschema", data=json.dumps({
+            "type": "object", "properties": {"camera_topic": {"type": "string"}, "stamp_ns": {"type": "integer"},
+                                             "ood": {"type": "number"}}}).encode())
         self.action_channel: dict = {}
+        self.ood_channel: dict = {}
+        self.cameras: dict = {}
+        """camera topic -> (its action topic, its OOD topic): what the Foxglove layout shows"""
         self.schemas: dict = {}
         self.channels: dict = {}
 
@@ -381,15 +389,21 @@ class OutputLog:
                                                          schema_id=sid, metadata=dict(ch.metadata or {}))
         self.w.add_message(channel_id=self.channels[key], log_time=m.log_time, publish_time=m.log_time, data=m.raw)
 
-    def write_action(self, camera_topic: str, log_time: int, stamp: int, action) -> None:
+    def write_action(self, camera_topic: str, log_time: int, stamp: int, action, ood: float) -> None:
+        """The policy's action on one frame (/s2r/policy_action) and the frame's OOD score (/s2r/ood_score); a
+        second camera's get their own channels, suffixed with its topic."""
         if camera_topic not in self.action_channel:
             suffix = "" if not self.action_channel else "/" + _safe(camera_topic)
             self.action_channel[camera_topic] = self.w.register_channel(
                 topic=ACTION_TOPIC + suffix, message_encoding="json", schema_id=self.action_schema)
-        data = json.dumps({"camera_topic": camera_topic, "stamp_ns": int(stamp),
-                           "action": [float(x) for x in action]}).encode()
-        self.w.add_message(channel_id=self.action_channel[camera_topic], log_time=int(log_time),
-                           publish_time=int(log_time), data=data)
+            self.ood_channel[camera_topic] = self.w.register_channel(
+                topic=OOD_TOPIC + suffix, message_encoding="json", schema_id=self.ood_schema)
+            self.cameras[camera_topic] = (ACTION_TOPIC + suffix, OOD_TOPIC + suffix)
+        head = {"camera_topic": camera_topic, "stamp_ns": int(stamp)}
+        for ch, body in ((self.action_channel, {"action": [float(x) for x in action]}),
+                         (self.ood_channel, {"ood": float(ood)})):
+            self.w.add_message(channel_id=ch[camera_topic], log_time=int(log_time), publish_time=int(log_time),
+                               data=json.dumps({**head, **body}).encode())
 
     def close(self, keep: bool = True) -> None:
         """Finish the file and move it into place, or (a refused run) remove it."""
