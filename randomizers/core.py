@@ -7,6 +7,9 @@ so any frame can be reproduced from its episode seed.
 
 from __future__ import annotations
 
+import contextlib
+import copy
+
 import math
 import zlib
 from dataclasses import dataclass, field
@@ -264,6 +267,17 @@ class RandomizerSet:
                 action = a.on_action(env, action, [self.last[i].get(a.name, {}) for i in range(env.num_envs)],
                                      self._step_rng)
         return action
+
+    @contextlib.contextmanager
+    def streams_kept(self):
+        """Draws made inside (a filmed frame's sensor noise) leave the episodes' step streams as they were, so
+        filming an episode does not change it."""
+        saved = copy.deepcopy(getattr(self, "_step_rng", None))
+        try:
+            yield
+        finally:
+            if saved is not None:
+                self._step_rng = saved
 
     def on_rgb(self, env, rgb: np.ndarray) -> np.ndarray:
         """Image-level sensor model on a rendered uint8 frame batch [N, H, W, 3]."""

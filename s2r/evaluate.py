@@ -36,6 +36,12 @@ class EvalConfig:
     reward_mode: Optional[str] = None
     torch_threads: int = 2
     """threads of the policy's inference in this process"""
+    video: Optional[Path] = None
+    """write an mp4 per episode here: the wrist camera beside a third-person view, decision, action, outcome"""
+    video_episodes: int = 10
+    """film the first this many episodes (0: every one)"""
+    video_fps: float = 10.0
+    """frames per simulated second, rendered inside each waypoint (not one frame per decision)"""
 
 
 def agent_policy(agent):
@@ -64,9 +70,10 @@ def bundle_policy(bundle):
     return act
 
 
-def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on_step=None) -> dict:
+def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on_step=None, on_reel=None) -> dict:
     """Episode k on seed ``seed + k``, deterministic actions: rounds of one episode per worker. ``on_step(obs,
-    reward, term, trunc, info, running)``, if given, sees every step (the trainer's critic probe)."""
+    reward, term, trunc, info, running)``, if given, sees every step (the trainer's critic probe); ``on_reel(k,
+    reel)`` gets each episode's frames when the workers film (``envs.call("film", fps)``)."""
     from s2r.envs.vector import final_infos, to_torch
 
     n = envs.num_envs
@@ -75,6 +82,8 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on
     for first in range(0, episodes, n):
         k = min(n, episodes - first)
         obs, _ = envs.reset(seed=[seed + first + i for i in range(n)])
+        if on_reel is not None:
+            envs.call("take_film")  # the reels of the last round's auto-resets: not evaluated episodes
         ret, length, running = np.zeros(n), np.zeros(n, int), np.arange(n) < k
         ok = np.zeros(n, bool)
         while running.any():
@@ -88,6 +97,10 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on
             for i, fi in zip(np.flatnonzero(done), final_infos(info, done)):
                 if running[i]:
                     ok[i], running[i] = bool(fi.get("success", False)), False
+        if on_reel is not None:
+            for i, reels in enumerate(envs.call("take_film")[:k]):
+                if reels:
+                    on_reel(first + i, reels[0])
         successes += ok[:k].tolist()
         returns += ret[:k].tolist()
         lengths += length[:k].tolist()
@@ -129,7 +142,7 @@ def run(cfg: EvalConfig) -> dict:
     env.reward_mode = cfg.reward_mode or env.reward_mode
     envs = make_vector_env(env, cfg.num_envs)
     try:
-        res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval")
+        res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval", on_reel=_filming(cfg, envs, env))
     finally:
         envs.close()
     lo, hi = wilson_interval(sum(res["successes"]), len(res["successes"]))
@@ -141,6 +154,25 @@ def run(cfg: EvalConfig) -> dict:
           f"(95% interval {lo:.1%} - {hi:.1%}) on seeds {cfg.seed} - {cfg.seed + cfg.episodes - 1}")
     return dict(out=str(cfg.out), success_rate=out["success_rate"], success_ci95=[lo, hi],
                 mean_return=out["mean_return"])
+
+
+def _filming(cfg: EvalConfig, envs, env):
+    """evaluate()'s on_reel for --video: each filmed episode's mp4 (None: not filming)."""
+    if cfg.video is None:
+        return None
+    from s2r.video import reel_frames, write_mp4
+
+    envs.call("film", cfg.video_fps)
+    last = cfg.seed + (cfg.video_episodes or cfg.episodes) - 1
+
+    def on_reel(k: int, reel: dict) -> None:
+        seed = cfg.seed + k
+        if seed <= last:
+            write_mp4(Path(cfg.video) / f"episode_{seed}.mp4", reel_frames(reel, seed, env.max_episode_steps),
+                      cfg.video_fps)
+        if seed >= last:  # the rest of the evaluation runs at full speed
+            envs.call("film", 0)
+    return on_reel
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:

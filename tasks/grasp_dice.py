@@ -282,6 +282,31 @@ class GraspDiceEnv(BaseEnv):
         if self.randomizer is not None:
             self.randomizer.on_step(self)
 
+    # -------------------------------------------------------------------------- #
+    # Filming (s2r eval --video): frames inside each waypoint, not one per decision
+    # -------------------------------------------------------------------------- #
+    def film(self, fps: float) -> None:
+        """Collect ``fps`` frames per simulated second into ``film_frames``: the wrist camera as the policy sees it
+        (its sensor model included) and the third-person render camera, rendered between the sim steps of each
+        waypoint; 0 stops."""
+        self._film_every = max(1, round(self.sim_freq / fps)) if fps else 0
+        self._film_count, self.film_frames = 0, []
+
+    def film_frame(self) -> None:
+        if self.randomizer is not None:
+            with self.randomizer.streams_kept():  # the sensor model's noise: the episode's own draws untouched
+                wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
+        else:
+            wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
+        third = self.render_rgb_array("render_camera")[0].cpu().numpy()
+        self.film_frames.append((wrist, third))
+
+    def _after_simulation_step(self):
+        if getattr(self, "_film_every", 0):
+            self._film_count += 1
+            if self._film_count % self._film_every == 0:
+                self.film_frame()
+
     def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict:
         data = super()._get_obs_sensor_data(apply_texture_transforms)
         if self.randomizer is not None and "rgb" in data.get("hand_camera", {}):

@@ -86,37 +86,41 @@ def test_deploy_and_gap_import_without_the_simulator(bundle):
     assert "(1, 7)" in r.stdout
 
 
-def test_eval_of_bundle_equals_eval_of_checkpoint(bundle, tmp_path):
-    outs = []
-    for flag, path in (("--checkpoint", bundle.parent / "ckpt.pt"), ("--policy", bundle)):
-        out = tmp_path / f"{flag[2:]}.json"
-        r = run_cli("eval", flag, str(path), "--episodes", "4", "--seed", "123", "--out", str(out))
-        assert r.returncode == 0, r.stderr[-3000:]
-        outs.append(json.loads(out.read_text()))
-    a, b = outs
-    assert a["successes"] == b["successes"] and a["lengths"] == b["lengths"]
-    assert np.allclose(a["returns"], b["returns"], atol=1e-4)
-
-
-def test_a_seed_alone_gives_what_it_gave_inside_a_longer_evaluation(bundle, tmp_path):
-    """Episode seed k replayed alone in one worker is the episode it was inside a 2-worker evaluation of
-    several seeds (crossing a scene block boundary at 2,000,025)."""
-    first, n = 2_000_021, 6
+def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_episode(bundle, tmp_path):
+    """The bundle through the robot's path gives the checkpoint's episodes; and seed k replayed alone in one
+    worker is the episode it was inside the 2-worker evaluation of 6 seeds (crossing the scene block boundary
+    at 2,000,025)."""
+    first, n, k = 2_000_021, 6, 4
     runs = {}
-    for name, seed, episodes, workers in (("batch", first, n, 2), ("alone", first + 4, 1, 1)):
+    for name, flag, path, seed, episodes, workers in (
+            ("checkpoint", "--checkpoint", bundle.parent / "ckpt.pt", first, n, 2),
+            ("bundle", "--policy", bundle, first, n, 2),
+            ("alone", "--checkpoint", bundle.parent / "ckpt.pt", first + k, 1, 1)):
         out = tmp_path / f"{name}.json"
-        r = run_cli("eval", "--checkpoint", str(bundle.parent / "ckpt.pt"), "--episodes", str(episodes), "--seed",
-                    str(seed), "--num-envs", str(workers), "--out", str(out))
+        film = ["--video", str(tmp_path / "video")] if name == "alone" else []  # filming must not change it
+        r = run_cli("eval", flag, str(path), "--episodes", str(episodes), "--seed", str(seed), "--num-envs",
+                    str(workers), "--out", str(out), *film)
         assert r.returncode == 0, r.stderr[-3000:]
         assert "95% interval" in r.stdout
         runs[name] = json.loads(out.read_text())
+    a, b, alone = runs["checkpoint"], runs["bundle"], runs["alone"]
+    assert a["successes"] == b["successes"] and a["lengths"] == b["lengths"]
+    assert np.allclose(a["returns"], b["returns"], atol=1e-4)
     # the same episode: same scene and start, same outcome; the return to float noise (a batch of 2 through the
     # network rounds differently from a batch of 1), where another dice or start differs in the first digits
-    alone, batch = runs["alone"], runs["batch"]
-    assert alone["successes"] == [batch["successes"][4]] and alone["lengths"] == [batch["lengths"][4]]
-    assert alone["returns"][0] == pytest.approx(batch["returns"][4], rel=1e-4)
-    others = [r for i, r in enumerate(batch["returns"]) if i != 4]
-    assert max(abs(r - batch["returns"][4]) for r in others) > 1e-2  # episodes differ: the check means something
+    assert alone["successes"] == [a["successes"][k]] and alone["lengths"] == [a["lengths"][k]]
+    assert alone["returns"][0] == pytest.approx(a["returns"][k], rel=1e-4)
+    others = [r for i, r in enumerate(a["returns"]) if i != k]
+    assert max(abs(r - a["returns"][k]) for r in others) > 1e-2  # episodes differ: the check means something
+    # the video: 10 frames per simulated second, rendered inside the waypoints (1 + 5 per 0.5 s decision)
+    import cv2
+
+    cap = cv2.VideoCapture(str(tmp_path / "video" / f"episode_{first + k}.mp4"))
+    frames = []
+    while (got := cap.read())[0]:
+        frames.append(got[1])
+    assert len(frames) == 1 + 5 * alone["lengths"][0] and frames[0].shape == (256, 512, 3)
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)
 
 
 def test_seed_ranges_do_not_overlap_and_each_default_lies_in_its_own():

@@ -98,15 +98,13 @@ def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory):
-    """Two tiny runs with the same seed (one CLI call each)."""
-    out = []
-    for name in ("a", "b"):
-        d = tmp_path_factory.mktemp(f"run_{name}")
-        r = run_cli("train", "--run-dir", str(d), "--seed", "3", *TINY, timeout=600)
-        assert r.returncode == 0, r.stderr[-3000:]
-        out.append(d)
-    return out
+def tiny_run(tmp_path_factory):
+    """One tiny uninterrupted run (one CLI call); the kill test's resumed run must end as it did, which also
+    shows that the same seed gives the same run in another process."""
+    d = tmp_path_factory.mktemp("run")
+    r = run_cli("train", "--run-dir", str(d), "--seed", "3", *TINY, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return d
 
 
 def read_metrics(run_dir):
@@ -114,8 +112,8 @@ def read_metrics(run_dir):
         return list(csv.DictReader(f))
 
 
-def test_short_run_writes_checkpoints_metrics_and_config(tiny_runs):
-    d = tiny_runs[0]
+def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
+    d = tiny_run
     assert (d / "checkpoints" / "latest.pt").is_file() and (d / "checkpoints" / "best.pt").is_file()
     assert (d / "config.json").is_file() and (d / "demos.npz").is_file()
     rows = read_metrics(d)
@@ -126,12 +124,6 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_runs):
     # "model" is the moving average of the trained weights ("online"): near them, not equal after 3 updates
     diff = max(float((ck["model"][k] - ck["online"][k]).abs().max()) for k in ck["model"])
     assert 0 < diff < 0.05
-
-
-def test_same_seed_same_first_update(tiny_runs):
-    a, b = (read_metrics(d)[1] for d in tiny_runs)
-    for k in ("episode_return", "policy_loss", "value_loss", "bc_loss"):
-        assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-5, abs=1e-7), k
 
 
 def test_train_refuses_bad_input_in_one_line(tmp_path):
@@ -161,7 +153,7 @@ def _run_until(args, log, until, what):
             p.wait(timeout=60)
 
 
-def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterrupted_run(tmp_path, tiny_runs):
+def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterrupted_run(tmp_path, tiny_run):
     """Killed three times (a demo chunk written, bc.pt before any PPO checkpoint, a PPO checkpoint before the
     end), --resume continues each time from what was written and ends as the uninterrupted run did: the same
     metrics row for row (wall-clock columns excepted) and the same weights."""
@@ -193,7 +185,7 @@ def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterr
     # no phase ran twice: the demos and the cloned policy are the files the earlier runs wrote
     assert demos.stat().st_mtime == demos_mtime and bc.stat().st_mtime == bc_mtime and chunk0 < demos_mtime
     assert not (d / "demos").exists()  # the chunks are gone once demos.npz holds them
-    ref, got = read_metrics(tiny_runs[0]), read_metrics(d)
+    ref, got = read_metrics(tiny_run), read_metrics(d)
     assert [x["global_step"] for x in got] == [x["global_step"] for x in ref] == ["0", "32", "64", "96"]
     for a, b in zip(got, ref):
         for k in set(a) - WALL_CLOCK:
@@ -205,7 +197,7 @@ def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterr
                 rel = 1e-4 if k in STRICT else 1e-2
                 assert float(a[k]) == pytest.approx(float(b[k]), rel=rel, abs=1e-6), (a["update"], k)
     assert len(list((d / "dagger").glob("*.npz"))) == 3  # the aggregate set's chunks, one per update
-    ca, cb = (torch.load(x / "checkpoints" / "latest.pt", weights_only=False) for x in (d, tiny_runs[0]))
+    ca, cb = (torch.load(x / "checkpoints" / "latest.pt", weights_only=False) for x in (d, tiny_run))
     for key in ("model", "online"):
         for name, w in ca[key].items():
             assert torch.allclose(w, cb[key][name], atol=1e-5), (key, name)

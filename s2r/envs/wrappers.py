@@ -62,11 +62,43 @@ class TrainObs(gym.Wrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
+        if self._film is not None:  # a new episode's reel, opened by its first frame
+            u = self.env.unwrapped
+            u.film_frames = []
+            u.film_frame()
+            self._film.append(dict(frames=self._tagged(0, None), success=None))
         return self._obs(obs, info), self._info(info)
 
     def step(self, action):
         obs, reward, term, trunc, info = self.env.step(np.asarray(action, np.float32)[None])
-        return (self._obs(obs, info), float(reward[0]), bool(term[0]), bool(trunc[0]), self._info(info))
+        out = (self._obs(obs, info), float(reward[0]), bool(term[0]), bool(trunc[0]), self._info(info))
+        if self._film is not None and self._film:
+            reel = self._film[-1]
+            reel["frames"] += self._tagged(len({f[0] for f in reel["frames"]}), np.asarray(action, np.float32))
+            if out[2] or out[3]:
+                reel["success"] = out[4].get("success", False)
+        return out
+
+    # filming (s2r eval --video), through AsyncVectorEnv.call()
+    _film = None
+
+    def film(self, fps: float) -> bool:
+        """Start (fps > 0) or stop collecting reels: per episode, frames tagged (decision, action)."""
+        self.env.unwrapped.film(fps)
+        self._film = [] if fps else None
+        return True
+
+    def take_film(self) -> list:
+        """The reels of the episodes ended since the last call (the one in progress stays)."""
+        if self._film is None:
+            return []
+        done, self._film = self._film[:-1], self._film[-1:]
+        return done
+
+    def _tagged(self, decision: int, action) -> list:
+        u = self.env.unwrapped
+        frames, u.film_frames = u.film_frames, []
+        return [(decision, action, w, t) for w, t in frames]
 
     # called by the learner through AsyncVectorEnv.call()
     def env_info(self) -> dict:

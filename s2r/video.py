@@ -1,0 +1,52 @@
+"""Episode videos: the wrist camera as the policy saw it beside a third-person view, the decision, the action and
+the outcome written on the frames; mp4 (H.264) through imageio-ffmpeg, ManiSkill's own video dependency."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def compose(wrist: np.ndarray, third: np.ndarray, lines: list[str], colour=(255, 255, 255)) -> np.ndarray:
+    """One video frame: the wrist view scaled (nearest: its pixels stay visible) to the third-person view's
+    height, side by side, with ``lines`` of text over a dark band at the bottom."""
+    h = third.shape[0]
+    w = cv2.resize(wrist, (h * wrist.shape[1] // wrist.shape[0], h), interpolation=cv2.INTER_NEAREST)
+    frame = np.concatenate([w, third[..., :3]], axis=1).copy()
+    band = 14 * len(lines) + 6
+    frame[-band:] = (frame[-band:] * 0.35).astype(np.uint8)
+    for k, text in enumerate(lines):
+        cv2.putText(frame, text, (6, h - band + 16 + 14 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.42, colour, 1, cv2.LINE_AA)
+    return frame
+
+
+def reel_frames(reel: dict, seed: int, decisions: int) -> list[np.ndarray]:
+    """The frames of one episode's reel ({frames: [(decision, action, wrist, third)], success})."""
+    out = []
+    last = reel["frames"][-1][0] if reel["frames"] else 0
+    for t, action, wrist, third in reel["frames"]:
+        act = "reset" if action is None else "a=" + " ".join(f"{x:+.2f}" for x in action)
+        lines = [f"seed {seed}  decision {t}/{decisions}", act]
+        colour = (255, 255, 255)
+        if t == last and reel.get("success") is not None:
+            lines.append("SUCCESS" if reel["success"] else "FAILED")
+            colour = (120, 255, 120) if reel["success"] else (255, 120, 120)
+        out.append(compose(wrist, third, lines, colour))
+    return out
+
+
+def write_mp4(path: str | Path, frames: list[np.ndarray], fps: float) -> Path:
+    """H.264 mp4, written to a temporary name and moved into place (no half-written video on a kill)."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name("." + path.stem + ".tmp.mp4")
+    with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=1,
+                            ffmpeg_log_level="error") as w:
+        for f in frames:
+            w.append_data(f)
+    tmp.replace(path)
+    return path
