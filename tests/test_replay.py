@@ -66,7 +66,8 @@ def test_replay_cli_reports_each_topic_and_writes_actions(bundle, tmp_path):
               "/c/depth": ("raw", "16UC1")}
     log = mf.write_ros2(tmp_path / "log.mcap", topics, frames=5, compression="lz4")
     out = tmp_path / "out"
-    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(out))
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(out), "--rerun",
+                str(out / "replay.rrd"))
     assert r.returncode == 0, r.stderr[-3000:]
     rep = json.loads((out / "report.json").read_text())
     (f,) = rep["files"]
@@ -102,6 +103,18 @@ def test_replay_cli_reports_each_topic_and_writes_actions(bundle, tmp_path):
     assert by["/a/image_raw"]["gap"]["ood"]["mean"] == pytest.approx(np.mean(ood["/a/image_raw"]), rel=1e-5)
     named = topics_of(json.loads((out / "foxglove_layout.json").read_text()))
     assert {"/a/image_raw", "/b/image/compressed", "/s2r/ood_score", "/s2r/policy_action"} <= named <= set(sc.topics)
+    # the Rerun recording, read back with rerun-sdk's own reader: per camera topic, 5 frames of each entity
+    from rerun.chunk import RrdReader
+
+    rows = {}
+    chunks = RrdReader(out / "replay.rrd").stream().to_chunks()
+    for c in chunks:
+        rows[c.entity_path] = rows.get(c.entity_path, 0) + c.num_rows
+    for cam in ("/a/image_raw", "/b/image/compressed"):
+        for entity in ("real", "policy_input", "grad_cam", "ood", "action/gripper", "action/ee.dx"):
+            assert rows.get(f"{cam}/{entity}") == 5, (cam, entity, rows)
+    assert rows.get("/sim_reference") == 1 and f"{cam}/real" in rows
+    assert {f"frame {t}" for t in ("/a/image_raw", "/b/image/compressed")} <= {t for c in chunks for t in c.timeline_names}
 
 
 def test_the_shipped_foxglove_layout_is_the_one_for_s2r_records_topics():

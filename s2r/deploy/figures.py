@@ -89,17 +89,19 @@ def grad_cam(module, images: torch.Tensor, state: torch.Tensor, priv: torch.Tens
     return cam(g_actor, maps.detach()), cam(g_critic, maps2.detach())
 
 
-def cam_figure(module, views: list, state: torch.Tensor, priv_mean: np.ndarray, path: Path, topic: str) -> str:
+def overlay(img: np.ndarray, cam: np.ndarray) -> np.ndarray:
+    """A Grad-CAM map (0-1) over its image, half and half."""
     import cv2
 
+    heat = cv2.applyColorMap((np.clip(cam, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+    return (0.5 * img[..., :3] + 0.5 * heat).astype(np.uint8)
+
+
+def cam_figure(module, views: list, state: torch.Tensor, priv_mean: np.ndarray, path: Path, topic: str) -> str:
     imgs = torch.from_numpy(np.stack(views)) if views else torch.zeros((1, 64, 64, 3), dtype=torch.uint8)
     st = state.expand(len(imgs), -1)
     pr = torch.as_tensor(priv_mean, dtype=torch.float32).expand(len(imgs), -1)
     ca, cc = grad_cam(module, imgs, st, pr)
-
-    def overlay(img: np.ndarray, cam: np.ndarray) -> np.ndarray:
-        heat = cv2.applyColorMap((cam * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
-        return (0.5 * img[..., :3] + 0.5 * heat).astype(np.uint8)
 
     rows = [[], [], []]
     for j in range(len(imgs)):

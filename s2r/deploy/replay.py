@@ -37,6 +37,9 @@ class ReplayConfig:
     figures: bool = True
     max_frames: int = 0
     """stop each topic after this many frames (0: all)"""
+    rerun: Optional[Path] = None
+    """also write the replay as a Rerun recording (FILE.rrd; open with `rerun FILE.rrd`): real frames, the policy's
+    input, Grad-CAM, the OOD score and the actions, on one timeline per topic (needs rerun-sdk)"""
     decode_threads: int = 2
     torch_threads: int = 2
     """threads of the policy's inference"""
@@ -89,6 +92,10 @@ def run(cfg: ReplayConfig) -> dict:
     made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     writer = OutputLog(out / "replay.mcap")
+    if cfg.rerun is not None:
+        from .rerun_log import RerunLog
+
+        rp.rerun = RerunLog(Path(cfg.rerun), policy.meta["action"]["layout"], rp.ref["frames"])
     t0 = time.time()
     files_out, errors = [], []
     try:
@@ -105,11 +112,15 @@ def run(cfg: ReplayConfig) -> dict:
                 errors.append(dict(file=str(f), error=str(e)))
     except BaseException:  # a refused run leaves nothing behind
         writer.close(keep=False)
+        if rp.rerun is not None:
+            rp.rerun.close(keep=False)
         rp.pool.shutdown()
         if made and not any(out.iterdir()):
             out.rmdir()
         raise
     writer.close(keep=bool(files_out))
+    if rp.rerun is not None:
+        rp.rerun.close(keep=bool(files_out))
     rp.pool.shutdown()
     return _write_reports(cfg, policy, rp, out, files_out, errors, time.time() - t0, writer.cameras)
 

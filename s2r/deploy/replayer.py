@@ -98,6 +98,8 @@ class Replayer:
         self.state = torch.as_tensor(self.ref["state_mean"], dtype=torch.float32)
         self.scale = np.asarray(self.meta["action"]["scale_from_normalized"], np.float32)
         self.csv_rows: list = []
+        self.rerun = None
+        """a RerunLog (--rerun), fed each batch"""
 
     # ------------------------------------------------------------------ per frame
     def _decode_adapt(self, st: TopicSettings, m, intr):
@@ -123,7 +125,7 @@ class Replayer:
         st, acc = ts.settings, ts.acc
         # consumed as they come: each full-size frame is freed once adapted, not held for the whole batch
         results = self.pool.map(lambda a: self._decode_adapt(st, a[0], a[1]), [(m, i) for m, i, _ in pend])
-        imgs, times = [], []
+        imgs, times, thumbs = [], [], []
         for (m, _, t), (d, img) in zip(pend, results):
             if isinstance(d, UnsupportedEncoding):
                 acc.unsupported = str(d)
@@ -141,12 +143,27 @@ class Replayer:
                 continue
             imgs.append(img)
             times.append((t, m.log_time))
+            if self.rerun is not None:
+                thumbs.append(thumbnail(d.image, 320)[0])
             if len(acc.samples) < 6 or (acc.frames % 97 == 0 and len(acc.samples) < 12):
                 small, k = thumbnail(d.image)  # the figures' originals, not 12 full frames in memory
                 acc.samples.append((small if small.shape[2] == 3 else np.repeat(small, 3, 2), img, d.scale * k))
         if not imgs:
             return []
-        return self._run_policy(acc, np.stack(imgs), times)
+        rows = self._run_policy(acc, np.stack(imgs), times)
+        if self.rerun is not None:
+            self._to_rerun(st.topic, np.stack(imgs), rows, thumbs)
+        return rows
+
+    def _to_rerun(self, topic: str, imgs: np.ndarray, rows: list, thumbs: list) -> None:
+        from .figures import grad_cam
+
+        batch = torch.from_numpy(imgs)
+        priv = torch.as_tensor(self.ref["priv_mean"], dtype=torch.float32).expand(len(imgs), -1)
+        with torch.jit.optimized_execution(False):
+            cams, _ = grad_cam(self.p.module, batch, self.state.expand(len(imgs), -1), priv)
+        self.rerun.frames(topic, [t for _, t, _, _ in rows], thumbs, imgs, np.stack([a for _, _, a, _ in rows]),
+                          np.array([o for *_, o in rows]), cams)
 
     def _run_policy(self, acc: TopicAccumulators, imgs: np.ndarray, times: list) -> list:
         batch = torch.from_numpy(imgs)
