@@ -67,9 +67,23 @@ def load_agent(ckpt: dict) -> tuple[ActorCritic, EnvConfig]:
     """The checkpoint's policy (eval mode) and the env it was trained in."""
     env, model = configs_of(ckpt)
     agent = build_agent(model, env.image_size, env.use_depth)
-    agent.load_state_dict(ckpt["model"])
+    load_weights(agent, ckpt["model"])
     agent.eval()
     return agent, env
+
+
+def load_weights(agent: ActorCritic, state: dict) -> None:
+    """load_state_dict, also for a checkpoint from before the privileged state grew (contract.PRIV gained
+    time_left at its end): the critic's first layer gets zero weights for the new inputs, so it computes what
+    it computed before, and learns to use them."""
+    own = agent.state_dict()
+    state = dict(state)
+    for k, w in state.items():
+        mine = own.get(k)
+        if mine is not None and k.startswith("critic.") and w.ndim == 2 and mine.shape[0] == w.shape[0] \
+                and mine.shape[1] > w.shape[1]:
+            state[k] = torch.cat([w, torch.zeros(w.shape[0], mine.shape[1] - w.shape[1], dtype=w.dtype)], 1)
+    agent.load_state_dict(state)
 
 
 def init_checkpoint(path: Path, seed: int = 0, env: EnvConfig | None = None, model: ModelConfig | None = None) -> Path:
@@ -84,4 +98,4 @@ def init_checkpoint(path: Path, seed: int = 0, env: EnvConfig | None = None, mod
         config=dict(env=to_dict(env), model=to_dict(model), seed=seed), wall_time=0.0, eval_success_rate=None))
 
 
-__all__ = ["configs_of", "init_checkpoint", "load_agent", "load_checkpoint", "save_checkpoint"]
+__all__ = ["configs_of", "init_checkpoint", "load_agent", "load_checkpoint", "load_weights", "save_checkpoint"]

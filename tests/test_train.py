@@ -201,3 +201,20 @@ def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterr
     for key in ("model", "online"):
         for name, w in ca[key].items():
             assert torch.allclose(w, cb[key][name], atol=1e-5), (key, name)
+
+
+def test_a_checkpoint_from_before_time_left_loads_and_its_critic_computes_what_it_did():
+    from s2r.checkpoint import load_weights
+    from s2r.models import ModelConfig, build_agent
+
+    torch.manual_seed(0)
+    agent = build_agent(ModelConfig(), 64, False)
+    old = {k: v.clone() for k, v in agent.state_dict().items()}
+    old["critic.0.weight"] = old["critic.0.weight"][:, :-1]  # a 13-input privileged state, as before
+    fresh = build_agent(ModelConfig(), 64, False)
+    load_weights(fresh, old)
+    feat, state, priv = torch.randn(4, agent.critic[0].in_features - 16 - 14), torch.randn(4, 16), torch.randn(4, 14)
+    other = priv.clone()
+    other[:, -1] = 0.3  # another time_left: the loaded critic does not read it yet
+    assert torch.equal(fresh.value(feat, state, priv), fresh.value(feat, state, other))
+    assert torch.equal(fresh.actor_mean(feat, state), agent.actor_mean(feat, state))

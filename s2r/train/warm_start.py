@@ -58,12 +58,12 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
 def behaviour_cloned(cfg: TrainConfig, agent, policy, demos: dict[str, torch.Tensor], envs,
                      run_dir: Path) -> tuple[Progress, float]:
     """Clone the expert (or load --init-from), copy into the evaluated policy, evaluate on the held-out seeds."""
-    from s2r.checkpoint import load_checkpoint
+    from s2r.checkpoint import load_checkpoint, load_weights
 
     if cfg.init_from is not None:
         if not Path(cfg.init_from).is_file():
             raise UserError(f"--init-from {cfg.init_from}: no such checkpoint")
-        agent.load_state_dict(load_checkpoint(Path(cfg.init_from))["model"])
+        load_weights(agent, load_checkpoint(Path(cfg.init_from))["model"])
         bc_mse = float(np.nan)
     else:
         bc_mse = behaviour_clone(agent, demos, cfg)
