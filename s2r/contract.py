@@ -180,10 +180,61 @@ def vertical_fov(diag_fov_deg: float, aspect: float) -> float:
 HAND_CAMERA_FOVY = vertical_fov(COLOR_DIAG_FOV_DEG, COLOR_ASPECT)  # ~0.605 rad (34.7 deg)
 
 
+# ---------------------------------------------------------------------------------------------- kinematics
+# The arm's chain as the agent's URDF (tasks/assets/kinova_gen3/gen3_2f85.urdf) states it, so that a robot can
+# compute the state's tcp_pose from its joint angles without the simulator: per arm joint, its origin (xyz, rpy)
+# in the parent link, each turning about its own z; then the fixed end_effector and tcp offsets.
+ARM_CHAIN = (
+    ((0.0, 0.0, 0.15643), (3.14159, 0.0, 0.0)),
+    ((0.0, 0.005375, -0.12838), (1.5708, 0.0, 0.0)),
+    ((0.0, -0.21038, -0.006375), (-1.5708, 0.0, 0.0)),
+    ((0.0, 0.006375, -0.21038), (1.5708, 0.0, 0.0)),
+    ((0.0, -0.20843, -0.006375), (-1.5708, 0.0, 0.0)),
+    ((0.0, 0.00017505, -0.10593), (1.5708, 0.0, 0.0)),
+    ((0.0, -0.10593, -0.00017505), (-1.5708, 0.0, 0.0)),
+)
+TCP_CHAIN = (((0.0, 0.0, -0.061525), (3.141592653589793, 0.0, 0.0)), ((0.0, 0.0, 0.128), (0.0, 0.0, 1.5708)))
+
+
+def _origin(xyz, rpy) -> np.ndarray:
+    """URDF origin -> 4x4: rotation Rz(yaw) Ry(pitch) Rx(roll), then the translation."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    t = np.eye(4)
+    t[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                 [-sp, cp * sr, cp * cr]]
+    t[:3, 3] = xyz
+    return t
+
+
+def _quat_wxyz(m: np.ndarray) -> np.ndarray:
+    """Rotation matrix -> unit quaternion (w, x, y, z), w >= 0."""
+    w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = np.copysign(np.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    q = np.array([w, x, y, z])
+    return q / np.linalg.norm(q)
+
+
+def tcp_pose(arm_q) -> np.ndarray:
+    """The tcp pose (x y z qw qx qy qz, base frame; w >= 0) for the 7 arm joint angles (rad)."""
+    t = np.eye(4)
+    for (xyz, rpy), q in zip(ARM_CHAIN, np.asarray(arm_q, np.float64)):
+        c, s = np.cos(q), np.sin(q)
+        t = t @ _origin(xyz, rpy) @ np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    for xyz, rpy in TCP_CHAIN:
+        t = t @ _origin(xyz, rpy)
+    return np.concatenate([t[:3, 3], _quat_wxyz(t[:3, :3])]).astype(np.float32)
+
+
 def state_vector(qpos: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
-    """The policy's state (STATE) from the 9 joint positions and the tcp pose (x y z qw qx qy qz)."""
-    out = np.concatenate([np.asarray(qpos, np.float32).reshape(-1, len(JOINTS)),
-                          np.asarray(tcp_pose, np.float32).reshape(-1, 7)], axis=1)
+    """The policy's state (STATE) from the 9 joint positions and the tcp pose (x y z qw qx qy qz). The quaternion
+    is taken with w >= 0 (q and -q are one rotation; SAPIEN returns either, a robot's driver or tcp_pose() one)."""
+    pose = np.asarray(tcp_pose, np.float32).reshape(-1, 7).copy()
+    pose[:, 3:] *= np.where(pose[:, 3:4] < 0, -1.0, 1.0).astype(np.float32)
+    out = np.concatenate([np.asarray(qpos, np.float32).reshape(-1, len(JOINTS)), pose], axis=1)
     return out[0] if np.ndim(qpos) == 1 else out
 
 
@@ -203,4 +254,4 @@ def action_json(control_mode: str, decision_period_s: float) -> dict:
 
 __all__ = ["ACTION", "CAMERA", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "JOINTS", "JOINT_ALIASES", "Layout", "PRIV",
            "REACH", "STATE", "TCP_FLOOR", "action_json", "action_scale", "normalize_ee_delta", "state_vector",
-           "workspace_json"]
+           "tcp_pose", "workspace_json"]

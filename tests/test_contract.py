@@ -156,3 +156,24 @@ def test_replay_refuses_an_empty_log_before_loading_torch(bundle, tmp_path):
     assert r.returncode == 2 and "empty file" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert dt < 4.0, f"{dt:.1f} s to refuse an empty file"  # 1.5 s on an idle machine; slack for a busy CI
+
+
+def test_the_contracts_forward_kinematics_is_the_simulators_tcp_pose():
+    """A robot computes the state's tcp_pose from its joint angles with contract.tcp_pose (numpy, the URDF's
+    chain): the same pose the simulator reports, for random arm configurations (the quaternion with w >= 0, as
+    state_vector takes it)."""
+    import torch
+
+    env = make(obs_mode="state", control_mode="pd_joint_pos")
+    env.reset(seed=0)
+    u = env.unwrapped
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = u.agent.robot.get_qpos()[0].clone()
+        q[:7] = torch.as_tensor(rng.uniform(-3.0, 3.0, 7), dtype=q.dtype)
+        u.agent.robot.set_qpos(q[None])
+        sim = contract.state_vector(q.numpy(), u.agent.tcp_pose.raw_pose[0].numpy())[-7:]
+        fk = contract.tcp_pose(q[:7].numpy())
+        assert np.allclose(sim, fk, atol=2e-6), (sim, fk)
+        assert fk[3] >= 0
+    env.close()
