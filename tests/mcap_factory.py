@@ -89,7 +89,7 @@ def encode_compressed(img: np.ndarray, fmt: str) -> bytes:
 def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, size=(48, 64),
                camera_info: bool = True, corrupt: set[int] = frozenset(), compression: str = "zstd",
                extra_joint_states: bool = False, chunk_size: int = 1024 * 1024, enable_crcs: bool = True,
-               calibrations: dict | None = None) -> Path:
+               calibrations: dict | None = None, gen3_joints: bool = False) -> Path:
     """topics: name -> ("raw", encoding) | ("compressed", format). Returns the path. ``calibrations``: image topic
     -> (calibration topic, frame_id, (height, width) it states, fx) in place of <namespace>/camera_info (fx 0: an
     all-zero K); the image then carries that frame_id."""
@@ -123,12 +123,21 @@ def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, 
                     data = encode_compressed(img, enc) if i not in corrupt else b"\xff\xd8garbage"
                     wr.write_message(topic, sch["sensor_msgs/msg/CompressedImage"],
                                      {"header": hd, "format": enc, "data": data}, log_time=t, publish_time=t)
+            if gen3_joints:  # a real driver's names (ros2_kortex), the arm moving a little each frame
+                wr.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
+                    "header": header(t, "base"), "name": [f"gen3_joint_{k}" for k in range(1, 8)],
+                    "position": gen3_q(i).tolist(), "velocity": [0.0] * 7, "effort": []}, log_time=t, publish_time=t)
             if extra_joint_states:
                 wr.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
                     "header": header(t, "base"), "name": ["a"], "position": [0.1], "velocity": [0.0], "effort": []},
                     log_time=t, publish_time=t)
         wr.finish()
     return path
+
+
+def gen3_q(i: int):
+    """The arm's joint angles at frame i of a gen3_joints log."""
+    return np.array([0.0, 0.4, 0.0, 1.9, 0.0, 0.8, 1.57]) + 0.05 * i
 
 
 def write_joint_states_only(path: Path) -> Path:

@@ -433,3 +433,40 @@ def test_memory_stays_bounded_for_an_8000x8000_frame_and_flat_over_long_1080p_lo
     assert json.loads((tmp_path / "o1000" / "report.json").read_text())["files"][0]["topics"][0]["frames"] == 1000
     assert max(big, raw, short, long_) < 1500, (big, raw, short, long_)
     assert long_ - short < 64, (short, long_)
+
+
+def test_the_logs_joint_states_give_the_policy_the_robots_own_state(bundle, tmp_path):
+    """JointState by a real driver's names, time-synced to each frame, the tcp pose by the contract's forward
+    kinematics: the actions are the bundle's on that state; without JointState the report says the sim mean
+    was used."""
+    import torch
+
+    from s2r import contract
+    from s2r.deploy import load_policy
+
+    log = mf.write_ros2(tmp_path / "j.mcap", {"/cam/image": ("raw", "rgb8")}, frames=4, gen3_joints=True)
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"), "--no-figures")
+    assert r.returncode == 0, r.stderr[-2000:]
+    (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
+    assert t["state"]["source"] == "/joint_states" and t["state"]["frames"] == 4 and t["state"]["max_lag_ms"] == 0
+    got = np.loadtxt(tmp_path / "o" / "actions.csv", delimiter=",", skiprows=1, usecols=range(2, 9))
+    p = load_policy(bundle)
+    mean = np.asarray(p.reference["state_mean"], np.float32)
+    frames = [d.image for d in decoded_frames(log, "/cam/image")]
+    from s2r.deploy.adapt import adapt, plan_crop
+    from s2r.deploy.decode import Decoded
+
+    infos = [m.msg for m in iter_messages(log, topics={"/cam/camera_info"}) if m.topic == "/cam/camera_info"]
+    from s2r.deploy.reader import camera_info
+
+    plan = plan_crop(64, 48, p.meta["observation"]["image"], camera_info(infos[0]))
+    imgs = np.stack([adapt(Decoded(f, "color", "rgb8"), plan, p.meta["observation"]["image"]["height"]) for f in frames])
+    states = np.stack([contract.state_vector(np.r_[mf.gen3_q(i), mean[7:9]], contract.tcp_pose(mf.gen3_q(i)))
+                       for i in range(4)])
+    with torch.no_grad():
+        want = p.module(torch.from_numpy(imgs), torch.from_numpy(states)).numpy()
+    assert np.allclose(got, want, atol=1e-4)
+    plain = mf.write_ros2(tmp_path / "n.mcap", {"/cam/image": ("raw", "rgb8")}, frames=2)
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(plain), "--out", str(tmp_path / "o2"), "--no-figures")
+    (t,) = json.loads((tmp_path / "o2" / "report.json").read_text())["files"][0]["topics"]
+    assert t["state"].startswith("unknown, sim mean used")

@@ -19,6 +19,7 @@ from s2r.progress import tqdm
 from .adapt import CropPlan, adapt, plan_crop, thumbnail
 from .bundle import BundleError, Policy
 from .decode import UnsupportedEncoding, compressed_size_hint, decode, frame_id, raw_size, stamp_ns
+from .joints import JointTrack
 from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, pair_calibration, scan
 
 ACTION_TOPIC = "/s2r/policy_action"
@@ -56,6 +57,8 @@ class TopicAccumulators:
     samples: list = field(default_factory=list)  # (original, adapted, scale) for figures
     reasons: dict = field(default_factory=dict)
     """why frames failed: reason -> count"""
+    state_lags: list = field(default_factory=list)
+    """per frame, ns between it and the JointState that gave the policy its state (-1: none; sim mean used)"""
 
     def fail(self, e: Exception) -> None:
         self.failed_frames += 1
@@ -100,6 +103,8 @@ class Replayer:
         self.csv_rows: list = []
         self.rerun = None
         """a RerunLog (--rerun), fed each batch"""
+        self.joints = JointTrack()
+        """the current log's JointState (a new one per file)"""
 
     # ------------------------------------------------------------------ per frame
     def _decode_adapt(self, st: TopicSettings, m, intr):
@@ -167,10 +172,13 @@ class Replayer:
 
     def _run_policy(self, acc: TopicAccumulators, imgs: np.ndarray, times: list) -> list:
         batch = torch.from_numpy(imgs)
+        # the robot's own state where the log's JointState gives it, else the sim reference's mean
+        states, lags = self.joints.states([t for t, _ in times], self.state.numpy())
+        acc.state_lags.extend(lags.tolist())
         # the plain interpreter: the profiling executor's first calls (per batch shape) cost more than a replay's
         # whole inference on a short log
         with torch.no_grad(), torch.jit.optimized_execution(False):
-            feats, acts = self.p.module.features_and_action(batch, self.state.expand(len(imgs), -1))
+            feats, acts = self.p.module.features_and_action(batch, torch.from_numpy(states))
         feats, acts = feats.numpy(), acts.numpy()
         acc.feats.append(feats)
         acc.actions.append(acts)
@@ -203,6 +211,8 @@ class Replayer:
         images = self._image_topics(path, sc)
         info_topics = [t for t, s in sc.topics.items() if classify(s) == "camera_info"]
         action_topics = [t for t, s in sc.topics.items() if classify(s) == "action"]
+        joint_topics = [t for t, s in sc.topics.items() if classify(s) == "joint_state"]
+        self.joints = JointTrack()
         states = {t: TopicState(TopicSettings(t, s, classify(s), info_topic=info_topic_for(t, info_topics)))
                   for t, s in images.items()}
         for ts in states.values():
@@ -211,12 +221,15 @@ class Replayer:
         logged: dict[int, np.ndarray] = {}
         joint_state_msgs = 0
         bar = tqdm(total=sum(sc.counts.get(t, 0) for t in images) or None, desc=path.name, unit="frame", leave=False)
-        for m in iter_messages(path, topics=set(images) | set(info_topics) | set(action_topics), scan_result=sc):
+        wanted = set(images) | set(info_topics) | set(action_topics) | set(joint_topics)
+        for m in iter_messages(path, topics=wanted, scan_result=sc):
             ok = m.msg is not None and not isinstance(m.msg, Exception)
             if m.kind == "camera_info" and ok:
                 intr[m.topic] = camera_info(m.msg) or intr.get(m.topic) or {"uncalibrated": True}
             elif m.kind == "joint_state":
                 joint_state_msgs += 1
+                if ok:
+                    self.joints.add(m.topic, stamp_ns(m.msg) or m.log_time, m.msg)
             elif m.kind == "action" and ok and getattr(m.msg, "data", None) is not None:
                 logged[m.log_time] = np.asarray(list(m.msg.data), np.float32)
             ts = states.get(m.topic)
@@ -299,6 +312,7 @@ class Replayer:
                                 note="depth stream: the policy takes RGB, so depth is reported, not evaluated")
             return rep
         rep["failure_reasons"] = acc.reasons or None
+        rep["state"] = self._state_note(acc)
         if acc.frames == 0:
             top = sorted(acc.reasons.items(), key=lambda kv: -kv[1])[:2]
             why = "; ".join(f"{n} x {r}" for r, n in top) if top else "the topic has no messages"
@@ -315,6 +329,18 @@ class Replayer:
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
         return rep
+
+    def _state_note(self, acc: TopicAccumulators):
+        """Where the policy's state came from, per topic: the log's JointState (time-synced) or the sim's mean."""
+        lags = np.asarray(acc.state_lags)
+        synced = lags[lags >= 0]
+        if not len(synced):
+            why = (f"JointState names {self.joints.unmatched[:9]} match no Gen3 joint" if self.joints.unmatched
+                   else "no JointState in the log")
+            return f"unknown, sim mean used ({why})"
+        return dict(source=self.joints.topic, frames=int(len(synced)), frames_without=int((lags < 0).sum()),
+                    max_lag_ms=float(synced.max()) / 1e6,
+                    note="arm joints by name (contract.JOINT_ALIASES), tcp pose by contract.tcp_pose")
 
     def _open_loop(self, acc: TopicAccumulators, A: np.ndarray, logged: dict, joint_state_msgs: int, names) -> dict:
         if not logged:
