@@ -21,6 +21,7 @@ from s2r.progress import tqdm
 
 IMAGE_TOPIC = "/hand_camera/color/image_raw/compressed"
 INFO_TOPIC = "/hand_camera/color/camera_info"
+JPEG_FORMAT = "rgb8; jpeg compressed bgr8"
 
 
 @dataclass
@@ -85,15 +86,13 @@ def run(cfg: RecordConfig) -> dict:
             obs, info = env.reset(seed=cfg.seed + ep)
             for step in range(cfg.env.max_episode_steps + 1):
                 rgb = obs["sensor_data"]["hand_camera"]["rgb"][0].cpu().numpy()
-                write_observation(w, sch, t_ns, rgb, rc.get_intrinsic_matrix(), u.agent.robot, cfg)
+                K = rc.get_intrinsic_matrix()
+                jpg, q = write_observation(w, sch, t_ns, rgb, K, u.agent.robot, cfg)
                 frames += 1
                 if step == cfg.env.max_episode_steps:
                     break
                 if policy is not None:
-                    state = contract.state_vector(obs["agent"]["qpos"][0].cpu().numpy(),
-                                                  obs["extra"]["tcp_pose"][0].cpu().numpy())
-                    small = cv2.resize(rgb, (policy.image_shape[1], policy.image_shape[0]), interpolation=cv2.INTER_AREA)
-                    a_ctrl = policy.act(small, state)[0]
+                    a_ctrl = act_as_replay(policy, jpg, K, q, cfg.log_size)
                     action = a_ctrl / scale
                 else:
                     action = expert.act()[0].cpu().numpy()
@@ -113,8 +112,9 @@ def run(cfg: RecordConfig) -> dict:
     return dict(out=str(out), episodes=cfg.episodes, frames=frames, bytes=out.stat().st_size)
 
 
-def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig) -> None:
-    """One frame of the log: CameraInfo, the JPEG CompressedImage and the JointState, all stamped t_ns."""
+def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig) -> tuple[bytes, np.ndarray]:
+    """One frame of the log: CameraInfo, the JPEG CompressedImage and the JointState, all stamped t_ns. Returns
+    the JPEG and the joint angles as logged."""
     from s2r.deploy.ros2msgs import header
 
     h = header(t_ns, contract.CAMERA_FRAME)
@@ -125,11 +125,27 @@ def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig)
         "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
         log_time=t_ns, publish_time=t_ns)
     ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+    jpg = jpg.tobytes()
     w.write_message(IMAGE_TOPIC, sch["sensor_msgs/msg/CompressedImage"],
-                    {"header": h, "format": "rgb8; jpeg compressed bgr8", "data": jpg.tobytes()},
-                    log_time=t_ns, publish_time=t_ns)
+                    {"header": h, "format": JPEG_FORMAT, "data": jpg}, log_time=t_ns, publish_time=t_ns)
     q = robot.get_qpos()[0].cpu().numpy().astype(float)
     w.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
         "header": header(t_ns, "base_link"), "name": contract.JOINTS, "position": q.tolist(),
         "velocity": robot.get_qvel()[0].cpu().numpy().astype(float).tolist(), "effort": []},
         log_time=t_ns, publish_time=t_ns)
+    return jpg, q
+
+
+def act_as_replay(policy, jpg: bytes, K: np.ndarray, q: np.ndarray, size: int) -> np.ndarray:
+    """The bundle's action (controller units) on a logged frame, through the replay's own path: the JPEG as
+    written, decoded and adapted by s2r.deploy, the state from the logged joint angles and the contract's
+    forward kinematics. `s2r replay` of the log then reproduces these actions."""
+    from s2r.deploy.adapt import adapt, plan_crop
+    from s2r.deploy.decode import decode_compressed
+
+    image = policy.meta["observation"]["image"]
+    intr = dict(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]), width=size, height=size)
+    plan = plan_crop(size, size, image, intr)
+    frame = adapt(decode_compressed({"format": JPEG_FORMAT, "data": jpg}, plan.reduce), plan, image["height"])
+    state = contract.state_vector(q, contract.tcp_pose(q[:len(contract.ARM_JOINTS)]))
+    return policy.act(frame, state)[0]

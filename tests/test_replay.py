@@ -470,3 +470,19 @@ def test_the_logs_joint_states_give_the_policy_the_robots_own_state(bundle, tmp_
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(plain), "--out", str(tmp_path / "o2"), "--no-figures")
     (t,) = json.loads((tmp_path / "o2" / "report.json").read_text())["files"][0]["topics"]
     assert t["state"].startswith("unknown, sim mean used")
+
+
+def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle, tmp_path):
+    """`s2r record --policy` acts on the frames it writes, decoded and adapted by the replay's path, at the state
+    its logged JointState gives: `s2r replay` of that log gives the same actions (open-loop error under 1% of
+    the action range), at the robot's own state."""
+    log = tmp_path / "own.mcap"
+    r = run_cli("record", "--out", str(log), "--episodes", "2", "--seed", "9", "--log-size", "128",
+                "--policy", str(bundle))
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "o"), "--no-figures")
+    assert r.returncode == 0, r.stderr[-2000:]
+    (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
+    assert t["state"]["source"] == "/joint_states" and t["state"]["frames_without"] == 0
+    ol = t["gap"]["open_loop_error"]
+    assert ol["frames"] >= 2 and ol["mean"] < 0.01 * 2, ol

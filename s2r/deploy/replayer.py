@@ -350,10 +350,14 @@ class Replayer:
         keys = np.array(sorted(logged))
         times = np.asarray(acc.times[-len(A):], np.int64)
         idx = np.clip(np.searchsorted(keys, times), 0, len(keys) - 1)
-        L = np.stack([logged[int(keys[i])] for i in idx])[:, :A.shape[1]]
-        err = np.abs(A / self.scale - L / self.scale).mean(0)
-        return dict(per_dim=dict(zip(names, err.tolist())), mean=float(err.mean()),
-                    note="|policy - logged action| / action scale")
+        # the action logged with this frame (within 50 ms); an episode's last frame has none
+        near = np.abs(keys[idx] - times) <= 50_000_000
+        if not near.any():
+            return dict(note=f"{len(logged)} logged actions, none within 50 ms of a frame")
+        L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
+        err = np.abs(A[near] / self.scale - L / self.scale).mean(0)
+        return dict(per_dim=dict(zip(names, err.tolist())), mean=float(err.mean()), frames=int(near.sum()),
+                    note="|policy - logged action| / action scale (normalized units: the range is 2)")
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure
