@@ -57,15 +57,17 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
          ["train", "--run-dir", str(out / "train"), "--total-steps", str(n["train_steps"]), "--demo-episodes",
           str(n["train_demos"]), "--bc-epochs", str(n["bc_epochs"]), "--num-steps", "32" if smoke else "64",
           "--eval-episodes", str(n["eval"]), "--eval-every", "4", "--checkpoint-every", "4", "--time-limit-min", "10"]),
-        ("evaluation on held-out seeds", ["eval", "--checkpoint", str(out / "train" / "checkpoints" / "latest.pt"),
-                                          "--episodes", str(n["eval"]), "--out", str(out / "eval.json")]),
+        ("evaluation on held-out seeds, the first episode filmed",
+         ["eval", "--checkpoint", str(out / "train" / "checkpoints" / "latest.pt"), "--episodes", str(n["eval"]),
+          "--out", str(out / "eval.json"), "--video", str(out / "video"), "--video-episodes", "1"]),
         ("export: TorchScript bundle (+ ONNX), metadata, sim reference",
          ["export", "--checkpoint", str(out / "train" / "checkpoints" / "latest.pt"), "--out", str(out / "bundle"),
           "--format", "onnx", "--reference-episodes", str(n["reference"])]),
         ("record a simulated wrist-camera log as ROS 2 MCAP",
          ["record", "--out", str(out / "sim.mcap"), "--episodes", str(n["record"]), "--seed", "100"]),
         ("replay the sim log through the bundle: domain-gap report",
-         ["replay", "--policy", str(out / "bundle"), "--mcap", str(out / "sim.mcap"), "--out", str(out / "replay_sim")]),
+         ["replay", "--policy", str(out / "bundle"), "--mcap", str(out / "sim.mcap"), "--out", str(out / "replay_sim"),
+          "--rerun", str(out / "replay_sim" / "replay.rrd")]),
     ]
     total = len(steps) + 1
     for i, (title, args) in enumerate(steps, 1):
@@ -81,6 +83,10 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     else:
         print(f"      {SHARED} is absent: skipped (bring your own log: s2r replay --policy ... --mcap FILE)")
     print(f"\ndemo finished in {(time.time() - start) / 60:.1f} min; results under {out}/")
+    videos = sorted((out / "video").glob("*.mp4"))
+    print(f"watch: {videos[0] if videos else '(no video)'} (an episode of the demo's policy); "
+          f"rerun {out / 'replay_sim' / 'replay.rrd'} (the replay); replay.mcap + foxglove_layout.json in "
+          f"{out / 'replay_sim'} for Foxglove")
     print("the full recipe: s2r train --run-dir runs/full   (then: s2r eval --checkpoint runs/full/checkpoints/latest.pt "
           "--episodes 100 --seed 2000000 --out runs/full/eval.json)")
     return 0

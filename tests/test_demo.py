@@ -15,7 +15,8 @@ def test_demo_pipeline_smoke(tmp_path):
     assert "This is a DEMO run" in r.stdout and "s2r train --run-dir runs/full" in r.stdout
     for f in ("preview/preview.png", "preview/params.json", "demos/demos.h5", "train/metrics.csv",
               "train/checkpoints/latest.pt", "eval.json", "bundle/policy.pt", "bundle/policy.json", "sim.mcap",
-              "replay_sim/report.json", "replay_sim/report.md"):
+              "replay_sim/report.json", "replay_sim/report.md", "replay_sim/replay.rrd", "replay_sim/foxglove_layout.json"):
         assert (out / f).exists(), f
     rep = json.loads((out / "replay_sim" / "report.json").read_text())
     assert rep["frames"] > 0
+    assert len(list((out / "video").glob("episode_*.mp4"))) == 1 and "watch: " in r.stdout
