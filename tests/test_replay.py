@@ -486,3 +486,12 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
     assert t["state"]["source"] == "/joint_states" and t["state"]["frames_without"] == 0
     ol = t["gap"]["open_loop_error"]
     assert ol["frames"] >= 2 and ol["mean"] < 0.01 * 2, ol
+
+
+def test_empty_compressed_frames_are_named_not_left_to_opencv():
+    from s2r.deploy.decode import decode_compressed
+
+    for fmt, data, why in (("jpeg", b"", "empty data"), ("16UC1; png compressed", b"", "empty data"),
+                           ("16UC1; compressedDepth", b"x" * 12, "no image after its 12-byte header")):
+        with pytest.raises(ValueError, match=why):
+            decode_compressed({"format": fmt, "data": data})

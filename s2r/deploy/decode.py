@@ -129,6 +129,8 @@ def decode_raw(msg) -> Decoded:
 def decode_compressed(msg, reduce: int = 1) -> Decoded:
     fmt = str(field(msg, "format", "")).strip()
     data = raw_bytes(msg)
+    if not data:  # (OpenCV would answer with an assertion's text)
+        raise ValueError("empty data")
     f = fmt.lower()
     if "compresseddepth" in f:
         return _compressed_depth(fmt, data)
@@ -157,8 +159,8 @@ def decode_compressed(msg, reduce: int = 1) -> Decoded:
 
 def _compressed_depth(fmt: str, data: bytes) -> Decoded:
     """image_transport's compressedDepth: a 12-byte config header (format, depth quantization a, b), then PNG."""
-    if len(data) < 12:
-        raise ValueError("compressedDepth frame shorter than its header")
+    if len(data) <= 12:
+        raise ValueError("compressedDepth frame with no image after its 12-byte header")
     png = np.frombuffer(data[12:], np.uint8)
     img = cv2.imdecode(png, cv2.IMREAD_UNCHANGED)
     if img is None:
