@@ -119,7 +119,10 @@ class GraspDiceEnv(BaseEnv):
         if seed is not None:
             self.episode_anchor, self.episode_index = int(np.atleast_1d(seed)[0]), 0
         else:
+            # a seedless reset is seeded from its key: ManiSkill would draw its start (joint noise, dice pose) from
+            # the process's global torch RNG, whose state is this worker's whole history
             self.episode_index += 1
+            seed = int(np.random.default_rng([self.episode_anchor & 0xFFFFFFFF, self.episode_index, 55]).integers(2**31))
         key = self.scene_key()
         options = dict(options or {})
         if key != self._scene:
