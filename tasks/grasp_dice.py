@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -296,10 +297,8 @@ class GraspDiceEnv(BaseEnv):
         self._film_count, self.film_frames = 0, []
 
     def film_frame(self) -> None:
-        if self.randomizer is not None:
-            with self.randomizer.streams_kept():  # the sensor model's noise: the episode's own draws untouched
-                wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
-        else:
+        # the sensor model's noise for this frame leaves the episode's own draws untouched
+        with self.randomizer.streams_kept() if self.randomizer is not None else contextlib.nullcontext():
             wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
         third = self.render_rgb_array("render_camera")[0].cpu().numpy()
         self.film_frames.append((wrist, third))

@@ -155,9 +155,10 @@ class Replayer:
                 acc.samples.append((small if small.shape[2] == 3 else np.repeat(small, 3, 2), img, d.scale * k))
         if not imgs:
             return []
-        rows = self._run_policy(acc, np.stack(imgs), times)
+        batch = np.stack(imgs)
+        rows = self._run_policy(acc, batch, times)
         if self.rerun is not None:
-            self._to_rerun(st.topic, np.stack(imgs), rows, thumbs)
+            self._to_rerun(st.topic, batch, rows, thumbs)
         return rows
 
     def _to_rerun(self, topic: str, imgs: np.ndarray, rows: list, thumbs: list) -> None:

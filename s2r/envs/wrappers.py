@@ -66,7 +66,7 @@ class TrainObs(gym.Wrapper):
             u = self.env.unwrapped
             u.film_frames = []
             u.film_frame()
-            self._film.append(dict(frames=self._tagged(0, None), success=None))
+            self._film.append(dict(frames=self._tagged(0, None), success=None, decisions=0))
         return self._obs(obs, info), self._info(info)
 
     def step(self, action):
@@ -74,7 +74,8 @@ class TrainObs(gym.Wrapper):
         out = (self._obs(obs, info), float(reward[0]), bool(term[0]), bool(trunc[0]), self._info(info))
         if self._film is not None and self._film:
             reel = self._film[-1]
-            reel["frames"] += self._tagged(len({f[0] for f in reel["frames"]}), np.asarray(action, np.float32))
+            reel["decisions"] += 1
+            reel["frames"] += self._tagged(reel["decisions"], np.asarray(action, np.float32))
             if out[2] or out[3]:
                 reel["success"] = out[4].get("success", False)
         return out
