@@ -228,3 +228,42 @@ def test_expert_succeeds(mode, steps):
         wins += bool(info["success"][0])
     env.close()
     assert wins / n >= 0.95, f"expert success {wins}/{n}"
+
+
+_PIXELS = """
+import sys, numpy as np, time
+t = time.time()
+import s2r.tasks  # installs the table-free packs unless S2R_STOCK_SHADERS is set
+from s2r.config import EnvConfig
+from s2r.envs import make_env
+env = make_env(EnvConfig(profile="full"), render_mode="rgb_array")
+frames = []
+for seed in (0, 31):
+    obs, _ = env.reset(seed=seed)
+    obs, *_ = env.step(env.action_space.sample() * 0)
+    frames += [obs["sensor_data"]["hand_camera"]["rgb"].numpy(), np.asarray(env.render())]
+np.savez(sys.argv[1], *frames)
+print(f"{time.time() - t:.2f}")
+"""
+
+
+def test_the_table_free_shader_packs_render_the_stock_packs_pixels(tmp_path):
+    """tasks/shaders.py drops SAPIEN's BRDF table (10-12 s of lavapipe per process): the wrist camera (minimal)
+    and the filmed view (default) under `full` must be the stock packs' pictures to the bit."""
+    import os
+    import subprocess
+    import sys
+
+    from s2r.tasks import shaders
+
+    assert shaders.install() is not None
+    got = {}
+    for name, extra in (("patched", {}), ("stock", {"S2R_STOCK_SHADERS": "1"})):
+        r = subprocess.run([sys.executable, "-c", _PIXELS, str(tmp_path / f"{name}.npz")], capture_output=True,
+                           text=True, env={**os.environ, **extra}, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        got[name] = np.load(tmp_path / f"{name}.npz")
+    a, b = got["patched"], got["stock"]
+    assert len(a.files) == 4
+    for k in a.files:
+        assert a[k].shape == b[k].shape and a[k].std() > 5 and np.array_equal(a[k], b[k]), k
