@@ -78,12 +78,14 @@ def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
     from s2r.envs.vector import make_vector_env, to_torch
     from s2r.models import build_agent, image_input
     from s2r.train.config import TrainConfig
-    from s2r.train.losses import behaviour_clone
+    from s2r.train.losses import behaviour_clone, fit_critic
     from s2r.train.rollout import collect_demos
 
-    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=40, bc_batch_size=8, env=EnvConfig(profile="none"), aux_coef=0.0)
+    cfg = TrainConfig(run_dir=tmp_path, bc_epochs=40, bc_batch_size=8, env=EnvConfig(profile="none"), aux_coef=0.0,
+                      critic_pretrain_epochs=300)
     envs = make_vector_env(cfg.env, 1, asynchronous=False)
-    demos = to_torch(collect_demos(envs, 6, 0, False))
+    d = collect_demos(envs, 6, 0, False)
+    demos = to_torch(d, keys=tuple(d))
     agent = build_agent(cfg.model, cfg.env.image_size, cfg.env.use_depth)
     envs.close()
     torch.manual_seed(0)
@@ -95,6 +97,20 @@ def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
     before = mse()
     behaviour_clone(agent, demos, cfg)
     assert mse() < 0.7 * before
+    # the critic's warm start on the demos' discounted returns (every episode of a 6-episode collection ended)
+    assert torch.isfinite(demos["mc_return"]).all() and demos["mc_return"].max() >= 1.0  # success pays 1
+    assert fit_critic(agent, demos, cfg) > 0.8
+
+
+def test_discounted_returns_against_hand_computed_values():
+    from s2r.train.rollout import discounted_returns
+
+    # two workers; worker 0's episode ends at t=1, then a new one runs unfinished; worker 1's ends at t=2
+    rewards = np.array([[1.0, 0.0], [2.0, 1.0], [3.0, 4.0]], np.float32)
+    ends = np.array([[False, False], [True, False], [False, True]])
+    g = discounted_returns(rewards, ends, 0.5)
+    assert g[:, 1].tolist() == [0 + 0.5 * (1 + 0.5 * 4), 1 + 0.5 * 4, 4]
+    assert g[:2, 0].tolist() == [1 + 0.5 * 2, 2] and np.isnan(g[2, 0])
 
 
 @pytest.fixture(scope="module")

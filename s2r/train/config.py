@@ -86,6 +86,12 @@ class TrainConfig:
     """the surrogate counts (weight pg_coef) only while the critic's explained variance, smoothed over updates
     (EMA 0.9), is at least this: a critic that cannot fit values gives noise for advantages (the seed's failure);
     until then the updates are BC on demos and relabelled visits (DAgger) and value regression (0: always on)"""
+    critic_pretrain_epochs: int = 30
+    """before fine-tuning, the critic regresses the demos' discounted returns for this many epochs (its MLP only,
+    on the cloned encoder's features): the surrogate's gate then opens on a critic that starts from the expert's
+    values, not from zero (0: no warm start)"""
+    critic_lr: float = 1e-3
+    """the critic warm start's learning rate"""
     critic_warmup: int = 8
     """the first PPO updates fit only the critic, on the cloned policy's own rollouts (the actor is frozen), so its
     explained variance can pass pg_gate when fine-tuning begins instead of the surrogate waiting on a critic that
@@ -95,7 +101,10 @@ class TrainConfig:
     (PPO's exploration noise) or mean (the deterministic action evaluation uses, so the expert labels the states
     the policy itself reaches)"""
     clip_coef: float = 0.2
-    clip_vloss: bool = True
+    clip_vloss: bool = False
+    """clip each value update to clip_coef around the rollout's values (CleanRL's default). Off: the returns here
+    span 0-1.4 (success pays 1), so a clip of 0.2 per update holds a critic 5-7 updates behind a change of policy
+    or of the warm start's targets; Andrychowicz et al. (2021) found value clipping no help either"""
     ent_coef: float = 0.0
     """entropy bonus weight (the seed's experiments varied it)"""
     vf_coef: float = 0.5

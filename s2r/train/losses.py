@@ -17,6 +17,7 @@ from .config import TrainConfig
 
 AUX_SCALE = 10.0  # tcp->dice in decimetres: targets of order one
 TCP_TO_DICE = contract.PRIV.slice("tcp_to_dice")
+IMAGE_KEYS = ("rgb", "depth")
 
 
 class Diverged(RuntimeError):
@@ -109,6 +110,36 @@ def behaviour_clone(agent: ActorCritic, demos: dict[str, torch.Tensor], cfg: Tra
         loss_val = float(np.mean(losses))
         bar.set_postfix(mse=f"{loss_val:.4f}")
     return loss_val
+
+
+def fit_critic(agent: ActorCritic, demos: dict[str, torch.Tensor], cfg: TrainConfig) -> float:
+    """The critic's warm start: regress V on the demonstrations' discounted returns (the expert's values, near the
+    cloned policy's), so fine-tuning starts from a critic that already ranks states instead of from nothing. The
+    critic reads the encoder's features detached, so they are computed once and only the critic's MLP trains.
+    Returns the explained variance on the demos afterwards (NaN if the demos hold no returns)."""
+    if "mc_return" not in demos or not cfg.critic_pretrain_epochs:
+        return float("nan")
+    keep = torch.isfinite(demos["mc_return"])
+    with torch.no_grad():
+        feats = torch.cat([agent.features(image_input({k: demos[k][i:i + 512][keep[i:i + 512]] for k in IMAGE_KEYS
+                                                         if k in demos}))
+                           for i in range(0, len(keep), 512)])
+    state, priv, ret = demos["state"][keep], demos["priv"][keep], demos["mc_return"][keep]
+    opt = torch.optim.Adam(agent.critic.parameters(), lr=cfg.critic_lr)
+    g = torch.Generator().manual_seed(cfg.seed + 1)
+    bs = min(256, len(ret))
+    for _ in tqdm(range(cfg.critic_pretrain_epochs), desc="critic warm start", unit="epoch"):
+        perm = torch.randperm(len(ret), generator=g)
+        for s0 in range(0, len(ret) - bs + 1, bs):
+            idx = perm[s0:s0 + bs]
+            loss = 0.5 * (agent.value(feats[idx], state[idx], priv[idx]) - ret[idx]).pow(2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        v = torch.cat([agent.value(feats[i:i + 4096], state[i:i + 4096], priv[i:i + 4096])
+                       for i in range(0, len(ret), 4096)])
+    return explained_variance(ret, v)
 
 
 @dataclass

@@ -15,10 +15,11 @@ from .config import TrainConfig
 
 
 def collect_demos(envs, episodes: int, seed, use_depth: bool, noise: float = 0.0,
-                  noise_prob: float = 0.0, bar=None) -> dict[str, np.ndarray]:
-    """Run the expert (privileged state) in the workers from one seeded reset; keep what the actor sees and the
-    expert's actions. With ``noise``, a ``noise_prob`` share of the episodes executes noisy actions (DART); labels
-    stay clean. ``bar``: a progress bar to advance (else one of its own)."""
+                  noise_prob: float = 0.0, bar=None, gamma: float = 0.9) -> dict[str, np.ndarray]:
+    """Run the expert (privileged state) in the workers from one seeded reset; keep what the actor sees, the
+    expert's actions and each state's discounted return (``mc_return``, NaN where the episode was still running
+    when the collection stopped: the critic's first targets). With ``noise``, a ``noise_prob`` share of the
+    episodes executes noisy actions (DART); labels stay clean. ``bar``: a progress bar to advance."""
     from s2r.progress import tqdm
 
     own_bar = bar is None
@@ -30,14 +31,17 @@ def collect_demos(envs, episodes: int, seed, use_depth: bool, noise: float = 0.0
     noisy = rng.random(envs.num_envs) < noise_prob
     done_eps, wins = 0, 0
     visible = np.ones(envs.num_envs, bool)
+    rewards, ends = [], []
     while done_eps < episodes:
         for k in buf:
             buf[k].append(visible.copy() if k == "visible" else obs[k].copy())
         act = obs["expert"].copy()
         act[:, :6] += noisy[:, None] * rng.normal(0.0, noise, (envs.num_envs, 6)).astype(np.float32)
-        obs, _, term, trunc, info = envs.step(np.clip(act, -1, 1))
+        obs, reward, term, trunc, info = envs.step(np.clip(act, -1, 1))
         visible = np.asarray(info.get("dice_visible", np.ones(envs.num_envs, bool)), bool)
         done = term | trunc
+        rewards.append(np.asarray(reward, np.float32))
+        ends.append(done)
         for i, fi in zip(np.flatnonzero(done), final_infos(info, done)):
             noisy[i] = rng.random() < noise_prob
             done_eps += 1
@@ -46,7 +50,20 @@ def collect_demos(envs, episodes: int, seed, use_depth: bool, noise: float = 0.0
             bar.set_postfix(expert_success=f"{wins / done_eps:.2f}")
     if own_bar:
         bar.close()
-    return {k: np.stack(v).reshape((-1,) + np.stack(v).shape[2:]) for k, v in buf.items()}
+    out = {k: np.stack(v).reshape((-1,) + np.stack(v).shape[2:]) for k, v in buf.items()}
+    out["mc_return"] = discounted_returns(np.stack(rewards), np.stack(ends), gamma).reshape(-1)
+    return out
+
+
+def discounted_returns(rewards: np.ndarray, ends: np.ndarray, gamma: float) -> np.ndarray:
+    """[T, N] rewards and episode ends (the episode ended in that step) -> each step's discounted return to its
+    episode's end; NaN for the steps of episodes that had not ended by T (their return is unknown)."""
+    out = np.full(rewards.shape, np.nan, np.float32)
+    g = np.full(rewards.shape[1], np.nan, np.float32)
+    for t in reversed(range(len(rewards))):
+        g = np.where(ends[t], rewards[t], rewards[t] + gamma * g)
+        out[t] = g
+    return out
 
 
 @dataclass

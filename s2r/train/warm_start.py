@@ -16,8 +16,8 @@ from s2r.io import write_json, write_npz
 
 from .checkpoint import Progress, demo_chunks
 from .config import TrainConfig
-from .losses import behaviour_clone
-from .rollout import collect_demos
+from .losses import behaviour_clone, fit_critic
+from .rollout import CriticProbe, collect_demos
 
 
 def demonstrations(cfg: TrainConfig, envs, run_dir: Path) -> dict[str, torch.Tensor]:
@@ -41,7 +41,8 @@ def demonstrations(cfg: TrainConfig, envs, run_dir: Path) -> dict[str, torch.Ten
             continue
         # each chunk from its own seeded reset and noise stream: the same chunk whether or not the run was killed
         seeds = [SEEDS.demo(cfg.seed, c, i, cfg.num_envs) for i in range(cfg.num_envs)]
-        parts.append(collect_demos(envs, n, seeds, cfg.env.use_depth, cfg.demo_noise, cfg.demo_noise_prob, bar=bar))
+        parts.append(collect_demos(envs, n, seeds, cfg.env.use_depth, cfg.demo_noise, cfg.demo_noise_prob, bar=bar,
+                                   gamma=cfg.gamma))
         write_npz(f, parts[-1])
     bar.close()
     demos = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -67,10 +68,16 @@ def behaviour_cloned(cfg: TrainConfig, agent, policy, demos: dict[str, torch.Ten
         bc_mse = float(np.nan)
     else:
         bc_mse = behaviour_clone(agent, demos, cfg)
+    critic_ev = fit_critic(agent, demos, cfg)
     policy.load_state_dict(agent.state_dict())
-    ev = evaluate(agent_policy(agent), envs, cfg.eval_episodes, cfg.eval_seed)
-    print(f"behaviour cloning: demo mse {bc_mse:.4f}, held-out success {ev['success_rate']:.2f}")
-    write_json(Path(run_dir) / "bc_eval.json", dict(mse=bc_mse if np.isfinite(bc_mse) else None, **ev))
+    probe = CriticProbe(agent, cfg.gamma)
+    ev = evaluate(agent_policy(agent), envs, cfg.eval_episodes, cfg.eval_seed, on_step=probe.step)
+    print(f"behaviour cloning: demo mse {bc_mse:.4f}, held-out success {ev['success_rate']:.2f}; critic warm start: "
+          f"explained variance {critic_ev:.2f} on the demos' returns, {probe.explained_variance():.2f} on the "
+          "held-out episodes")
+    write_json(Path(run_dir) / "bc_eval.json", dict(mse=bc_mse if np.isfinite(bc_mse) else None,
+                                                    critic_explained_variance=critic_ev if np.isfinite(critic_ev)
+                                                    else None, **ev))
     return Progress(best=ev["success_rate"], last_eval=ev["success_rate"]), bc_mse
 
 
