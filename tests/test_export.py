@@ -183,6 +183,10 @@ def test_broken_bundles_are_refused_in_one_line(bundle, tmp_path):
     meta["schema"] = "s2r.policy/99"
     (d / "policy.json").write_text(json.dumps(meta))
     cases[d] = "schema 's2r.policy/99'"
+    d = _copy(bundle, tmp_path, "older")  # the same schema, from before the replay's methods existed
+    torch.jit.save(torch.jit.script(torch.nn.Identity()), str(d / "policy.pt"))
+    _fix_checksum(d)
+    cases[d] = "made by an older s2r"
     for d, match in cases.items():
         with pytest.raises(BundleError, match=match):
             load_policy(d)

@@ -16,6 +16,8 @@ from typing import Optional
 import numpy as np
 
 SCHEMA = "s2r.policy/2"
+METHODS = ("forward", "features_and_action", "feature_maps", "head", "value_from_maps")
+"""what the replay, evaluation and record call on policy.pt (an older export of the same schema may lack some)"""
 FILES = ("policy.pt", "policy.json")
 
 
@@ -99,6 +101,10 @@ def load_policy(bundle: str | Path, with_reference: bool = True) -> Policy:
     except Exception as e:  # noqa: BLE001 (a foreign or damaged file)
         raise BundleError(f"bundle {bundle / 'policy.pt'}: not a loadable TorchScript module "
                           f"({type(e).__name__}); re-run `s2r export`") from None
+    missing = [m for m in METHODS if not hasattr(module, m)]
+    if missing:
+        raise BundleError(f"bundle {bundle / 'policy.pt'}: made by an older s2r (no {', '.join(missing)}); re-run "
+                          "`s2r export` on its checkpoint")
     module.eval()
     ref = None
     if with_reference and (bundle / "sim_reference.npz").is_file():
