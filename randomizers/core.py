@@ -193,6 +193,8 @@ class RandomizerSet:
     """per env: axis -> sampled parameters of the current episode"""
     adr: Any = None
     """optional ADR boundary sampler: (axis, param) -> value overrides for this episode"""
+    render: dict = field(default_factory=dict)
+    """a domain's render settings ({"shader": "rt-fast"}), read by the env when it builds its cameras"""
 
     def active(self) -> list[Randomizer]:
         return [a for a in self.axes if a.enabled]

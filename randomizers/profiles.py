@@ -1,4 +1,4 @@
-"""Profiles: ``none``, ``light``, ``full`` (the training default) and custom YAML/JSON files, validated on load.
+"""Profiles: ``none``, ``light``, ``full`` (the training default), the held-out domains, and YAML/JSON files.
 
 A profile maps each axis to ``off`` or to parameter overrides of that axis's defaults (``full`` is the defaults).
 A file may start from a built-in profile with ``base: light`` and override any range:
@@ -6,6 +6,11 @@ A file may start from a built-in profile with ``base: light`` and override any r
     base: full
     lighting: {ambient: [0.2, 0.4], shadow_prob: 0.0}
     dynamics: off
+
+A **domain** is such a file with, optionally, a ``name``, a ``description`` and ``render`` settings (the wrist
+camera's shader: ``minimal``, the training default, ``default`` or SAPIEN's ray-traced ``rt-fast``); paths in it
+(``texture.image_dir``) are relative to the file. The held-out domains s2r ships (``randomizers/domains/*.yaml``,
+docs/domains.md) are looks no training profile contains; any ``--profile`` takes their name or a file path.
 """
 
 from __future__ import annotations
@@ -17,6 +22,11 @@ from typing import Any, Optional
 
 from .axes import AXES
 from .core import ProfileError, RandomizerSet
+
+DOMAIN_DIR = Path(__file__).resolve().parent / "domains"
+"""the held-out domains shipped with s2r, one YAML file each (their photographs beside them)"""
+SHADERS = ("minimal", "default", "rt-fast")
+DOMAIN_KEYS = ("name", "description", "render")
 
 LIGHT = {
     "texture": dict(table_pattern={"choice": ["solid", "noise"]}, floor_pattern={"choice": ["solid"]},
@@ -45,6 +55,33 @@ def profile_names() -> list[str]:
     return list(PROFILES)
 
 
+def domain_names() -> list[str]:
+    """The held-out domains shipped with s2r (``--profile NAME``)."""
+    return sorted(f.stem for f in DOMAIN_DIR.glob("*.yaml"))
+
+
+def domain_path(name: str) -> Path:
+    return DOMAIN_DIR / f"{name}.yaml"
+
+
+def _render(name: str, render) -> dict:
+    """A domain's render settings, validated: {"shader": one of SHADERS}."""
+    if render is None:
+        return {}
+    if not isinstance(render, dict) or set(render) - {"shader"}:
+        raise ProfileError(f"{name}: render takes only 'shader' (one of {', '.join(SHADERS)})")
+    if "shader" in render and render["shader"] not in SHADERS:
+        raise ProfileError(f"{name}: render.shader {render['shader']!r} is unknown; use one of {', '.join(SHADERS)}")
+    return dict(render)
+
+
+def _relative_paths(data: dict, folder: Path) -> None:
+    """A file's image_dir is relative to the file, so a domain folder can be moved or shared whole."""
+    tex = data.get("texture")
+    if isinstance(tex, dict) and tex.get("image_dir") and not Path(tex["image_dir"]).is_absolute():
+        tex["image_dir"] = str((folder / tex["image_dir"]).resolve())
+
+
 def _read_file(path: Path) -> dict:
     if not path.is_file():
         raise ProfileError(f"profile {path}: no such file; use none, light, full or a .yaml/.json file")
@@ -63,17 +100,23 @@ def _read_file(path: Path) -> dict:
     return data
 
 
-def resolve(profile: str | dict) -> tuple[str, dict]:
-    """A profile name, file or dict -> (name, axis -> 'off' | overrides)."""
+def resolve(profile: str | dict) -> tuple[str, dict, dict]:
+    """A profile name, domain name, file or dict -> (name, axis -> 'off' | overrides, render settings)."""
     if isinstance(profile, dict):
         data, name = copy.deepcopy(profile), "custom"
     elif profile in PROFILES:
-        return profile, copy.deepcopy(PROFILES[profile])
+        return profile, copy.deepcopy(PROFILES[profile]), {}
     else:
-        path = Path(profile)
+        path = domain_path(profile) if profile in domain_names() else Path(profile)
         if path.suffix.lower() not in (".yaml", ".yml", ".json"):
-            raise ProfileError(f"profile {profile!r}: unknown; use none, light, full or a .yaml/.json file")
-        data, name = _read_file(path), str(path)
+            raise ProfileError(f"profile {profile!r}: unknown; use none, light, full, a domain "
+                               f"({', '.join(domain_names())}) or a .yaml/.json file")
+        data = _read_file(path)
+        name = profile if profile in domain_names() else str(data.get("name") or path)
+        _relative_paths(data, path.parent)
+    render = _render(name, data.pop("render", None))
+    for k in ("name", "description"):
+        data.pop(k, None)
     base = data.pop("base", "full")
     if base not in PROFILES:
         raise ProfileError(f"{name}: base {base!r} is not a built-in profile ({', '.join(PROFILES)})")
@@ -91,7 +134,7 @@ def resolve(profile: str | dict) -> tuple[str, dict]:
             out[axis] = merged
         else:
             raise ProfileError(f"{name}: {axis} must be 'off', 'on' or a mapping of parameters")
-    return name, out
+    return name, out, render
 
 
 def parse_axes(axes: Optional[str | list[str]]) -> Optional[list[str]]:
@@ -106,9 +149,9 @@ def parse_axes(axes: Optional[str | list[str]]) -> Optional[list[str]]:
 
 def load_profile(profile: str | dict = "full", axes: Optional[str | list[str]] = None) -> RandomizerSet:
     """Build the randomizers of a profile; ``axes`` keeps only those axes on (the rest off)."""
-    name, settings = resolve(profile)
+    name, settings, render = resolve(profile)
     keep = parse_axes(axes)
-    set_ = RandomizerSet(profile_name=name)
+    set_ = RandomizerSet(profile_name=name, render=render)
     for axis, cls in AXES.items():
         s = settings.get(axis, "off")
         on = s != "off" and (keep is None or axis in keep)

@@ -22,6 +22,7 @@ from s2r.config import EnvConfig
 from s2r.models import keep_in_workspace
 
 from .kinova_gen3 import ASSET_DIR, OPTICAL_TO_SAPIEN, KinovaGen3
+from .shaders import camera_override
 
 # Seed-table rewards (the real robot's first trials), by (dice in sight, grasp air, grasped).
 SEED_REWARDS = dict(off_sight=-100.0, off_sight_air=-120.0, on_sight=-10.0, on_sight_air=-30.0, grasped=300.0)
@@ -43,6 +44,7 @@ class GraspDiceEnv(BaseEnv):
     - the dice's xy position is uniform in a ``spawn_half_size`` square (default 5 cm) under the wrist camera
     - the dice's yaw is uniform in [0, 2 pi); it lies flat on one of its six faces (the face up is random)
     - the arm's joints get Gaussian noise (``robot_init_qpos_noise``, default 0.02 rad) around the ``rest`` keyframe
+    - a domain's ``render.shader`` (``minimal``, ``default``, ``rt-fast``) sets the wrist camera's shader
 
     **Success Conditions:**
     - the dice is grasped (both fingers push on it) and its bottom is lifted at least ``lift_height`` (5 cm)
@@ -109,6 +111,11 @@ class GraspDiceEnv(BaseEnv):
             else:
                 randomization = load_profile(randomization)
         self.randomizer = randomization
+        shader = (getattr(randomization, "render", None) or {}).get("shader")
+        if camera_override(shader):  # a domain's render settings: the wrist camera's shader
+            sensors = dict(kwargs.get("sensor_configs") or {})
+            sensors["hand_camera"] = {**sensors.get("hand_camera", {}), **camera_override(shader)}
+            kwargs["sensor_configs"] = sensors
         self.episode_anchor, self.episode_index, self._scene = 0, 0, None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 

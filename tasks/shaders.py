@@ -84,3 +84,21 @@ def install() -> Path | None:
 def use_stock() -> None:
     """Back to SAPIEN's own packs (a scene with an environment map needs the real table)."""
     sapien.pysapien.render._internal_set_shader_search_path(str(stock_dir()))
+
+
+def camera_override(shader: str | None) -> dict:
+    """The wrist camera's ManiSkill config override for a domain's ``render.shader``: ``minimal`` (the training
+    default, {}), ``default``, or ``rt-fast`` (SAPIEN's path tracer, 2 samples, depth 1; on lavapipe ~0.1 s a 64x64
+    frame). ManiSkill's own rt-fast asks for the OptiX denoiser, which needs CUDA: here the denoiser is off."""
+    if shader in (None, "minimal"):
+        return {}
+    if shader == "default":
+        return {"shader_pack": "default"}
+    if shader == "rt-fast":
+        from mani_skill.render.shaders import ShaderConfig, rt_texture_names, rt_texture_transforms
+
+        cfg = ShaderConfig(shader_pack="rt", texture_names=rt_texture_names, texture_transforms=rt_texture_transforms,
+                           shader_pack_config={"ray_tracing_samples_per_pixel": 2, "ray_tracing_path_depth": 1,
+                                               "ray_tracing_denoiser": "none"})
+        return {"shader_pack": "rt", "shader_config": cfg}
+    raise ValueError(f"unknown shader {shader!r}; use minimal, default or rt-fast")

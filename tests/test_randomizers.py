@@ -1,6 +1,7 @@
 """Domain randomization on the real simulator: each axis changes what it should and nothing else."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -327,3 +328,47 @@ def test_demos_survive_reconfigurations_under_full(tmp_path):
 
     with h5py.File(tmp_path / "demos.h5") as f:
         assert len(f.keys()) == 30 and f["traj_29/obs/sensor_data/hand_camera/rgb"].shape[1:] == (64, 64, 3)
+
+
+# ---------------------------------------------------------------------------------------------- held-out domains
+def test_shipped_domains_load_and_each_leaves_the_training_ranges():
+    """Every shipped domain loads by name; each differs from `full` (what training sees) in at least one axis
+    setting or in its shader, and none is one of the training profiles."""
+    from s2r.randomizers.profiles import PROFILES, domain_names, resolve
+
+    names = domain_names()
+    assert len(names) >= 6 and not set(names) & set(PROFILES)
+    _, full, _ = resolve("full")
+    for name in names:
+        got, settings, render = resolve(name)
+        assert got == name
+        assert settings != full or render.get("shader", "minimal") != "minimal", name
+        load_profile(name)
+    _, photo, _ = resolve("photo_table")
+    assert Path(photo["texture"]["image_dir"]).is_dir()  # relative to the domain file
+    assert resolve("ray_traced")[2] == {"shader": "rt-fast"}
+
+
+def test_a_domain_written_from_the_documented_format_runs_and_bad_render_settings_are_refused(tmp_path):
+    """A domain someone else wrote (docs/domains.md's format), with its own photographs beside it and a shader,
+    runs through `--profile FILE`; a wrong shader is refused in one line naming the key."""
+    import cv2
+
+    (tmp_path / "pics").mkdir()
+    rng = np.random.default_rng(0)
+    cv2.imwrite(str(tmp_path / "pics" / "wood.png"), rng.integers(0, 255, (64, 64, 3), dtype=np.uint8))
+    (tmp_path / "lab.yaml").write_text(
+        "name: my_lab\ndescription: our bench under its own lamp\nbase: light\nrender: {shader: default}\n"
+        "texture: {table_pattern: {choice: [image]}, image_dir: pics}\nlighting: {ambient: [0.6, 0.7]}\n")
+    r = run_cli("preview", "--out", str(tmp_path / "p"), "--num", "1", "--no-sheet", "--size", "64", "--profile",
+                str(tmp_path / "lab.yaml"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    tile = json.loads((tmp_path / "p" / "params.json").read_text())["tiles"][0]["params"]
+    assert tile["texture"]["table_pattern"] == "image" and 0.6 <= tile["lighting"]["ambient"] <= 0.7
+    env = make(str(tmp_path / "lab.yaml"))
+    assert env.unwrapped.scene.sensors["hand_camera"].config.shader_pack == "default"  # the domain's shader
+    env.close()
+    (tmp_path / "bad.yaml").write_text("render: {shader: vray}\n")
+    r = run_cli("preview", "--out", str(tmp_path / "q"), "--num", "1", "--profile", str(tmp_path / "bad.yaml"))
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
+    assert r.returncode == 2 and len(lines) == 1 and "render.shader 'vray' is unknown" in lines[0], r.stderr
