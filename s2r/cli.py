@@ -1,4 +1,4 @@
-"""The ``s2r`` command: preview, demos, train, eval, export, record, replay.
+"""The ``s2r`` command: preview, demos, train, eval, export, record, replay, transfer.
 
 Exit codes: 0 success, 2 bad input (one line on stderr: the file or flag, what was wrong, what to do),
 1 internal error.
@@ -22,6 +22,7 @@ COMMANDS = {
     "export": ("s2r.export", "ExportConfig"),
     "record": ("s2r.record", "RecordConfig"),
     "replay": ("s2r.deploy.replay", "ReplayConfig"),
+    "transfer": ("s2r.transfer", "TransferConfig"),
 }
 
 

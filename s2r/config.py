@@ -63,6 +63,8 @@ class SeedRanges:
     """what a result is reported on: `s2r eval`'s default, bench_learning, the README's figures"""
     reference: range = range(3_000_000, 4_000_000)
     """the export's simulated reference frames (the gap report's "sim")"""
+    gap_log: range = range(4_000_000, 5_000_000)
+    """s2r transfer's expert-driven log of each domain (the frames its gap is measured on)"""
     demos_offset: int = 500_000
     """demonstrations start here within train: apart from the rollouts' seeds"""
 

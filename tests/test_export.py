@@ -129,7 +129,7 @@ def test_seed_ranges_do_not_overlap_and_each_default_lies_in_its_own():
     from s2r.export import ExportConfig
     from s2r.train.config import TrainConfig
 
-    ranges = [SEEDS.train, SEEDS.selection, SEEDS.test, SEEDS.reference]
+    ranges = [SEEDS.train, SEEDS.selection, SEEDS.test, SEEDS.reference, SEEDS.gap_log]
     for i, a in enumerate(ranges):
         for b in ranges[i + 1:]:
             assert a.stop <= b.start or b.stop <= a.start, (a, b)

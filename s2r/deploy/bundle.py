@@ -39,6 +39,8 @@ class Policy:
     meta: dict
     path: Path
     reference: Optional[dict] = None
+    calibration: Optional[dict] = None
+    """calibration.json (written by s2r transfer): predicted success from the gap"""
 
     @property
     def image_shape(self) -> tuple[int, int, int]:
@@ -114,4 +116,11 @@ def load_policy(bundle: str | Path, with_reference: bool = True) -> Policy:
         except Exception as e:  # noqa: BLE001
             raise BundleError(f"bundle {bundle / 'sim_reference.npz'}: unreadable ({type(e).__name__}); "
                               "re-run `s2r export`") from None
-    return Policy(module=module, meta=meta, path=bundle, reference=ref)
+    cal = None
+    if (bundle / "calibration.json").is_file():
+        try:
+            cal = json.loads((bundle / "calibration.json").read_text())
+        except ValueError:
+            raise BundleError(f"bundle {bundle / 'calibration.json'}: not JSON; re-run `s2r transfer` or delete "
+                              "it") from None
+    return Policy(module=module, meta=meta, path=bundle, reference=ref, calibration=cal)

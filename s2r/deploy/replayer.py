@@ -295,6 +295,7 @@ class Replayer:
     # ------------------------------------------------------------------ metrics and figures
     def topic_report(self, ts: TopicState, intr, logged, joint_state_msgs, out_dir: Path, path: Path) -> dict:
         from s2r.gap import action_gap, feature_gap
+        from s2r.gap.calibration import predicted_success
 
         st, acc = ts.settings, ts.acc
         calibration = _calibration_note(st, intr)
@@ -326,7 +327,7 @@ class Replayer:
         gap["actions"] = action_gap(A / self.scale, self.ref["action_sample"], names)
         gap["ood"] = dict(mean=float(ood.mean()), max=float(ood.max()), fraction_over_1=float((ood > 1).mean()))
         gap["open_loop_error"] = self._open_loop(acc, A, logged, joint_state_msgs, names)
-        rep.update(gap=gap, action_mean=A.mean(0).tolist())
+        rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap))
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
         return rep

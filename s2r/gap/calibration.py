@@ -1,0 +1,136 @@
+"""From a transfer table to a verdict: how well each gap metric ranks success, the headline metric chosen by
+leave-one-domain-out, and the calibration that turns a log's gap into a predicted success.
+
+A pair is {policy, domain, gap: {metric: value}, success_rate, episodes}. Every gap metric grows with the gap, so a
+good one correlates negatively with success. The headline is chosen inside the leave-one-domain-out loop: for each
+domain, the metric with the most negative pooled Pearson r on the *other* domains is picked and calibrated there,
+and predicts that domain's pairs; the headline is the metric picked in most folds. So the figures quoted for it
+(Pearson, MMRV on all pairs; the leave-one-out hits) were never used to pick it fold by fold.
+
+Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval adds 1.96 residual standard
+deviations (and the binomial noise of the measured rates is part of those residuals). One per bundle (its own
+pairs: a policy's robustness is its own), and a pooled one over every bundle, which a bundle without its own
+table can borrow; outside the calibrated range of the gap, no number is extrapolated.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from .validation import mmrv, pearson, spearman
+
+METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error")
+
+
+def gap_values(gap: dict) -> dict:
+    """A replay topic's ``gap`` section as {metric: value} (None where the report has none)."""
+    ood, ole = gap.get("ood") or {}, gap.get("open_loop_error") or {}
+    return dict(frechet=gap.get("frechet"), kid=gap.get("kid"), ood=ood.get("mean"),
+                ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
+                open_loop_error=ole.get("mean"))
+
+
+def predicted_success(calibration: dict | None, gap: dict) -> dict:
+    """What a replay reports for one topic: the bundle's calibration applied to its gap, or why there is none."""
+    if calibration is None:
+        return dict(predicted_success=None, note="this bundle has no calibration.json: run `s2r transfer` with it")
+    return predict(calibration, gap_values(gap).get(calibration["metric"]))
+
+
+def _xy(pairs: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+    keep = [p for p in pairs if p["gap"].get(metric) is not None and np.isfinite(p["gap"][metric])]
+    return (np.array([p["gap"][metric] for p in keep], float), np.array([p["success_rate"] for p in keep], float),
+            keep)
+
+
+def _num(x: float) -> float | None:
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def metric_scores(pairs: list[dict], metric: str) -> dict:
+    """Pearson r (pooled), Spearman rho within each policy, MMRV (pooled; proxy = -gap) of one metric."""
+    x, y, keep = _xy(pairs, metric)
+    within = {}
+    for pol in sorted({p["policy"] for p in keep}):
+        xs, ys, _ = _xy([p for p in keep if p["policy"] == pol], metric)
+        within[pol] = _num(spearman(xs, ys))
+    rhos = [v for v in within.values() if v is not None]
+    return dict(pearson=_num(pearson(x, y)), spearman_within=within, spearman_within_max=max(rhos) if rhos else None,
+                mmrv=_num(mmrv(-x, y)), pairs=len(keep))
+
+
+def fit(pairs: list[dict], metric: str) -> dict | None:
+    """success ~ a + b * gap on these pairs; None with fewer than 3 usable pairs or no spread in the gap."""
+    x, y, _ = _xy(pairs, metric)
+    if len(x) < 3 or x.std() == 0:
+        return None
+    b, a = np.polyfit(x, y, 1)
+    resid = y - np.clip(a + b * x, 0, 1)
+    return dict(metric=metric, intercept=float(a), slope=float(b), residual_std=float(resid.std(ddof=2) if len(x) > 2
+                else 0.0), gap_range=[float(x.min()), float(x.max())], pairs=int(len(x)))
+
+
+def predict(cal: dict, gap: float | None) -> dict:
+    """A calibration's predicted success at ``gap``, with a 95% interval; says so outside the calibrated range."""
+    if gap is None or not np.isfinite(gap):
+        return dict(predicted_success=None, note=f"no {cal['metric']} for this log")
+    lo, hi = cal["gap_range"]
+    span = hi - lo
+    if gap < lo - 0.1 * span or gap > hi + 0.1 * span:
+        return dict(predicted_success=None, note=f"{cal['metric']} {gap:.4g} lies outside the calibrated range "
+                    f"[{lo:.4g}, {hi:.4g}]: not extrapolated")
+    s = float(np.clip(cal["intercept"] + cal["slope"] * gap, 0, 1))
+    half = 1.96 * cal["residual_std"]
+    return dict(predicted_success=s, interval95=[max(0.0, s - half), min(1.0, s + half)], metric=cal["metric"],
+                gap=float(gap), note=None)
+
+
+def choose(pairs: list[dict], metrics=METRICS) -> str:
+    """The metric with the most negative pooled Pearson r on these pairs (ties: the smaller MMRV)."""
+    def key(m):
+        s = metric_scores(pairs, m)
+        return (s["pearson"] if s["pearson"] is not None else 2.0, s["mmrv"] if s["mmrv"] is not None else 2.0)
+    return min(metrics, key=key)
+
+
+def leave_one_domain_out(pairs: list[dict], metrics=METRICS) -> dict:
+    """Each domain held out in turn: choose and calibrate on the others (pooled over policies, then per policy
+    where it has >= 3 other pairs), predict the held-out pairs. Returns the picks and each pair's prediction."""
+    picks, preds = {}, []
+    for dom in sorted({p["domain"] for p in pairs}):
+        train = [p for p in pairs if p["domain"] != dom]
+        m = picks[dom] = choose(train, metrics)
+        pooled = fit(train, m)
+        for p in (q for q in pairs if q["domain"] == dom):
+            cal = fit([q for q in train if q["policy"] == p["policy"]], m) or pooled
+            pr = predict(cal, p["gap"].get(m)) if cal else dict(predicted_success=None, note="too few pairs")
+            hit = pr["predicted_success"] is not None and abs(pr["predicted_success"] - p["success_rate"]) <= 0.10
+            preds.append(dict(policy=p["policy"], domain=dom, metric=m, measured=p["success_rate"],
+                              predicted=pr["predicted_success"], within_10=bool(hit), note=pr.get("note")))
+    return dict(picks=picks, predictions=preds)
+
+
+def summarize(pairs: list[dict], metrics=METRICS) -> dict:
+    """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
+    its figures, and the calibrations per policy and pooled."""
+    scores = {m: metric_scores(pairs, m) for m in metrics}
+    lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
+                                                                                                 predictions=[])
+    counts = Counter(lodo["picks"].values())
+    headline = counts.most_common(1)[0][0] if counts else choose(pairs, metrics)
+    hits = [p["within_10"] for p in lodo["predictions"]]
+    cals = {pol: fit([p for p in pairs if p["policy"] == pol], headline) for pol in sorted({p["policy"] for p in pairs})}
+    pooled = fit(pairs, headline)
+    for pol, c in cals.items():
+        if c is None and pooled is not None:
+            cals[pol] = dict(pooled, note="pooled over every policy: too few pairs of its own")
+    return dict(pairs=pairs, metrics=scores, headline=dict(metric=headline, **scores[headline],
+                                                           lodo_picks=lodo["picks"],
+                                                           lodo_within_10=float(np.mean(hits)) if hits else None),
+                lodo_predictions=lodo["predictions"], calibrations=cals, pooled_calibration=pooled)
+
+
+__all__ = ["METRICS", "choose", "fit", "gap_values", "leave_one_domain_out", "metric_scores", "predict",
+           "predicted_success", "summarize"]

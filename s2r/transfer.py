@@ -1,0 +1,214 @@
+"""``s2r transfer``: does the offline gap score predict closed-loop success? Measured on held-out domains.
+
+For every domain, one log of expert-driven episodes on fixed seeds (``s2r record``: the same frames for every
+policy, like a log a person would drive on the robot). For every (policy, domain) pair:
+
+    gap      s2r replay of that log through the policy's bundle -- the reader, decoder and adapter a real log
+             takes -- giving the Frechet distance, KID, OOD score, action gap and open-loop error
+    success  s2r eval of the bundle in that domain, N seeded episodes (the first one filmed)
+
+Each pair is written to ``pairs/`` as it ends, so a killed run resumes pair by pair. ``transfer.json`` holds the
+table and, per gap metric, Pearson r (pooled), Spearman rho (within each policy) and MMRV (SimplerEnv's, pooled),
+with the headline metric chosen by leave-one-domain-out (s2r.gap.calibration); ``transfer.png`` the scatter.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from s2r.config import SEEDS, EnvConfig
+from s2r.errors import UserError
+from s2r.io import write_json
+
+
+@dataclass
+class TransferConfig:
+    """Closed-loop success and offline gap of policies x held-out domains, and how well the gap predicts success."""
+
+    policies: list[Path]
+    """exported bundles (s2r export)"""
+    domains: list[str]
+    """domain names (docs/domains.md), profile names or domain files"""
+    out: Path
+    episodes: int = 100
+    """closed-loop episodes per (policy, domain)"""
+    seed: int = SEEDS.test.start
+    """closed-loop episode k runs on seed + k"""
+    log_episodes: int = 8
+    """expert-driven episodes in each domain's gap log"""
+    log_seed: int = SEEDS.gap_log.start
+    num_envs: int = 2
+    video: bool = True
+    """film each pair's first episode (videos/POLICY__DOMAIN/)"""
+    torch_threads: int = 2
+    calibrate: bool = True
+    """fit each bundle's success-from-gap calibration and write it beside the bundle (calibration.json), where
+    `s2r replay` reads it to report predicted_success"""
+
+
+def _names(policies: list[Path]) -> list[str]:
+    """A short unique name per bundle: its folder's name (its parent's too when two folders share a name)."""
+    names = [p.name for p in policies]
+    if len(set(names)) < len(names):
+        names = [f"{p.parent.name}_{p.name}" for p in policies]
+    if len(set(names)) < len(names):
+        names = [f"{i}_{n}" for i, n in enumerate(names)]
+    return [re.sub(r"[^A-Za-z0-9_.-]", "_", n) for n in names]
+
+
+def _domain_name(domain: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", Path(domain).stem if domain.endswith((".yaml", ".yml", ".json")) else domain)
+
+
+def _check(cfg: TransferConfig) -> None:
+    from s2r.deploy.bundle import BundleError, check_bundle_files
+    from s2r.randomizers import ProfileError, load_profile
+
+    if not cfg.policies or not cfg.domains:
+        raise UserError("give at least one --policies BUNDLE and one --domains DOMAIN")
+    if cfg.episodes < 1 or cfg.log_episodes < 1:
+        raise UserError("--episodes and --log-episodes must be at least 1")
+    for p in cfg.policies:
+        try:
+            check_bundle_files(Path(p))
+        except BundleError as e:
+            raise UserError(str(e)) from None
+    for d in cfg.domains:
+        try:
+            load_profile(d)
+        except (ProfileError, ValueError) as e:
+            raise UserError(f"--domains {d}: {e}") from None
+
+
+def gap_log(cfg: TransferConfig, domain: str) -> Path:
+    """The domain's expert-driven log (written once, then reused by every policy and every resumed run)."""
+    from s2r.record import RecordConfig
+    from s2r.record import run as record
+
+    log = Path(cfg.out) / "logs" / f"{_domain_name(domain)}.mcap"
+    if not log.exists():
+        record(RecordConfig(out=log, episodes=cfg.log_episodes, seed=cfg.log_seed, env=EnvConfig(profile=domain),
+                            torch_threads=cfg.torch_threads))
+    return log
+
+
+def gap_metrics(report: dict) -> dict:
+    """The gap numbers of a one-topic replay report, by metric name (None where the report has none)."""
+    from s2r.gap.calibration import gap_values
+
+    return gap_values(report["files"][0]["topics"][0]["gap"])
+
+
+def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Path) -> dict:
+    """One (policy, domain): its gap through s2r replay and its success through s2r eval; written to pairs/."""
+    from s2r.deploy.replay import ReplayConfig
+    from s2r.deploy.replay import run as replay
+    from s2r.evaluate import EvalConfig
+    from s2r.evaluate import run as evaluate
+
+    dname = _domain_name(domain)
+    out = Path(cfg.out)
+    path = out / "pairs" / f"{pname}__{dname}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    rep_dir = out / "replay" / f"{pname}__{dname}"
+    replay(ReplayConfig(policy=Path(policy), mcap=log, out=rep_dir, figures=False, copy_camera=False,
+                        torch_threads=cfg.torch_threads))
+    gap = gap_metrics(json.loads((rep_dir / "report.json").read_text()))
+    ev_path = out / "eval" / f"{pname}__{dname}.json"
+    evaluate(EvalConfig(out=ev_path, policy=Path(policy), episodes=cfg.episodes, seed=cfg.seed, profile=domain,
+                        num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, video_episodes=1,
+                        video=out / "videos" / f"{pname}__{dname}" if cfg.video else None))
+    ev = json.loads(ev_path.read_text())
+    pair = dict(policy=pname, bundle=str(policy), domain=dname, domain_source=domain, gap=gap,
+                success_rate=ev["success_rate"], successes=int(sum(ev["successes"])), episodes=ev["episodes"],
+                success_ci95=ev["success_ci95"], seed=cfg.seed, log=str(log), log_episodes=cfg.log_episodes)
+    write_json(path, pair)
+    return pair
+
+
+def run(cfg: TransferConfig) -> dict:
+    import torch
+
+    from s2r.gap.calibration import summarize
+    from s2r.progress import tqdm
+
+    _check(cfg)
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(cfg.out)
+    names = _names([Path(p) for p in cfg.policies])
+    pairs = []
+    todo = [(p, n, d) for d in cfg.domains for p, n in zip(cfg.policies, names)]
+    bar = tqdm(todo, desc="transfer", unit="pair")
+    for policy, pname, domain in bar:
+        bar.set_postfix(policy=pname, domain=_domain_name(domain))
+        pairs.append(run_pair(cfg, Path(policy), pname, domain, gap_log(cfg, domain)))
+    result = summarize(pairs)
+    result.update(config=dict(episodes=cfg.episodes, seed=cfg.seed, log_episodes=cfg.log_episodes,
+                              log_seed=cfg.log_seed, domains=list(cfg.domains),
+                              policies=[str(p) for p in cfg.policies]))
+    write_json(out / "transfer.json", result)
+    _plot(pairs, result, out / "transfer.png")
+    if cfg.calibrate:
+        _write_calibrations(cfg, names, result)
+    print(_table(pairs, result))
+    return dict(out=str(out / "transfer.json"), pairs=len(pairs), headline=result["headline"]["metric"],
+                pearson=result["headline"].get("pearson"), mmrv=result["headline"].get("mmrv"))
+
+
+def _write_calibrations(cfg: TransferConfig, names: list[str], result: dict) -> None:
+    for policy, name in zip(cfg.policies, names):
+        cal = result["calibrations"].get(name)
+        if cal is not None:
+            write_json(Path(policy) / "calibration.json", cal)
+
+
+def _table(pairs: list[dict], result: dict) -> str:
+    m = result["headline"]["metric"]
+    lines = [f"{'policy':<24} {'domain':<18} {'success':>8} {m:>16}"]
+    for p in pairs:
+        v = p["gap"].get(m)
+        lines.append(f"{p['policy']:<24} {p['domain']:<18} {p['success_rate']:>8.2f} "
+                     f"{'-' if v is None else format(v, '.4g'):>16}")
+    h = result["headline"]
+    lines.append(f"headline {m}: Pearson r {h.get('pearson')}, MMRV {h.get('mmrv')}, leave-one-domain-out within "
+                 f"10 points: {h.get('lodo_within_10')}")
+    return "\n".join(lines)
+
+
+def _plot(pairs: list[dict], result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from s2r.io import savefig
+
+    m = result["headline"]["metric"]
+    policies = sorted({p["policy"] for p in pairs})
+    domains = sorted({p["domain"] for p in pairs})
+    markers = "osD^v<>ph*XP"
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for i, pol in enumerate(policies):
+        for j, dom in enumerate(domains):
+            pts = [p for p in pairs if p["policy"] == pol and p["domain"] == dom and p["gap"].get(m) is not None]
+            for p in pts:
+                ax.scatter(p["gap"][m], p["success_rate"], color=f"C{i % 10}", marker=markers[j % len(markers)],
+                           s=40, label=f"{pol}" if j == 0 else None)
+    for j, dom in enumerate(domains):
+        ax.scatter([], [], color="grey", marker=markers[j % len(markers)], label=dom)
+    h = result["headline"]
+    ax.set_xlabel(f"{m} (gap of the domain's log, through s2r replay)")
+    ax.set_ylabel("closed-loop success in the domain")
+    ax.set_ylim(-0.03, 1.03)
+    fmt = lambda v, f: "n/a" if v is None else format(v, f)  # noqa: E731
+    ax.set_title(f"gap vs success: Pearson r {fmt(h.get('pearson'), '.2f')}, MMRV {fmt(h.get('mmrv'), '.3f')}",
+                 fontsize=10)
+    ax.legend(fontsize=6, loc="best", ncol=2)
+    savefig(fig, path)
+
+
+__all__ = ["TransferConfig", "run", "field"]

@@ -1,0 +1,87 @@
+"""s2r transfer: the calibration's maths against hand values, and the whole pipeline end to end at small scale."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from s2r.gap.calibration import fit, leave_one_domain_out, predict, summarize
+
+
+def pair(policy, domain, success, **gap):
+    return dict(policy=policy, domain=domain, success_rate=success, episodes=100, gap=gap)
+
+
+def test_calibration_fits_a_line_predicts_inside_its_range_and_refuses_outside():
+    pairs = [pair("a", f"d{i}", 0.9 - 0.2 * g, frechet=g) for i, g in enumerate([0.0, 1.0, 2.0, 3.0])]
+    cal = fit(pairs, "frechet")
+    assert cal["slope"] == pytest.approx(-0.2) and cal["intercept"] == pytest.approx(0.9)
+    assert cal["residual_std"] == pytest.approx(0.0, abs=1e-9) and cal["gap_range"] == [0.0, 3.0]
+    p = predict(cal, 1.5)
+    assert p["predicted_success"] == pytest.approx(0.6) and p["interval95"] == pytest.approx([0.6, 0.6])
+    far = predict(cal, 10.0)
+    assert far["predicted_success"] is None and "outside the calibrated range" in far["note"]
+    assert fit(pairs[:2], "frechet") is None  # two points: no line with a residual
+
+
+def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_out_domain():
+    rng = np.random.default_rng(0)
+    pairs = []
+    for pol, fragility in (("weak", 1.0), ("strong", 0.4)):
+        for d, g in enumerate(np.linspace(0.0, 1.0, 6)):
+            # a policy-sensitive gap (as the policy's own features make it): the weak policy's grows faster
+            x = fragility * g
+            pairs.append(pair(pol, f"d{d}", 0.95 - 0.9 * x, good=x, noise=float(rng.random())))
+    res = summarize(pairs, metrics=("good", "noise"))
+    assert res["headline"]["metric"] == "good" and set(res["headline"]["lodo_picks"].values()) == {"good"}
+    assert res["headline"]["pearson"] < -0.5 and res["metrics"]["good"]["spearman_within"] == {"strong": -1.0,
+                                                                                              "weak": -1.0}
+    lodo = leave_one_domain_out(pairs, ("good", "noise"))
+    assert len(lodo["predictions"]) == 12 and all(p["metric"] == "good" for p in lodo["predictions"])
+    # inside the other domains' range the line is exact; the two extreme domains lie outside it: not extrapolated
+    inside = [p for p in lodo["predictions"] if p["domain"] not in ("d0", "d5")]
+    assert all(p["within_10"] for p in inside)
+    assert all(p["predicted"] is None and "outside" in p["note"] for p in lodo["predictions"] if p not in inside)
+    assert res["headline"]["mmrv"] == 0.0 and res["headline"]["lodo_within_10"] == pytest.approx(8 / 12)
+    assert set(res["calibrations"]) == {"weak", "strong"}
+
+
+def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the_replay(bundle, tmp_path):
+    """Shipped domains and one written here from docs/domains.md's format: logs recorded, replayed through the
+    bundle, closed-loop success measured, transfer.json + PNG + a video per pair; a second run resumes from the
+    pairs; the bundle's calibration makes `s2r replay` report a predicted success (or why not)."""
+    pol = tmp_path / "policy"
+    shutil.copytree(bundle, pol)
+    (tmp_path / "mine.yaml").write_text("name: mine\nbase: full\nlighting: {ambient: [0.7, 0.8]}\n")
+    out = tmp_path / "t"
+    args = ["transfer", "--policies", str(pol), "--domains", "grey_dice", "overexposed", str(tmp_path / "mine.yaml"),
+            "--out", str(out), "--episodes", "2", "--log-episodes", "1"]
+    r = run_cli(*args, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads((out / "transfer.json").read_text())
+    assert len(res["pairs"]) == 3 and {p["domain"] for p in res["pairs"]} == {"grey_dice", "overexposed", "mine"}
+    assert all(p["episodes"] == 2 and p["gap"]["frechet"] is not None for p in res["pairs"])
+    assert set(res["metrics"]) >= {"frechet", "kid", "ood", "action_gap", "open_loop_error"}
+    assert (out / "transfer.png").stat().st_size > 1000
+    assert len(list((out / "videos").glob("*/episode_*.mp4"))) == 3
+    mtime = (out / "pairs" / "policy__mine.json").stat().st_mtime
+    r = run_cli(*args, timeout=300)
+    assert r.returncode == 0 and (out / "pairs" / "policy__mine.json").stat().st_mtime == mtime
+    cal = json.loads((pol / "calibration.json").read_text())
+    assert cal["metric"] == res["headline"]["metric"] and cal["pairs"] == 3
+    r = run_cli("replay", "--policy", str(pol), "--mcap", str(out / "logs" / "mine.mcap"), "--out",
+                str(tmp_path / "rep"), "--no-figures")
+    assert r.returncode == 0, r.stderr[-2000:]
+    topic = json.loads((tmp_path / "rep" / "report.json").read_text())["files"][0]["topics"][0]
+    pred = topic["prediction"]
+    assert pred["predicted_success"] is not None or "outside the calibrated range" in pred["note"]
+
+
+def test_transfer_refuses_bad_input_in_one_line(bundle, tmp_path):
+    for args, match in ((["--policies", str(tmp_path / "none"), "--domains", "grey_dice"], "not a folder"),
+                        (["--policies", str(bundle), "--domains", "nosuch_domain"], "nosuch_domain")):
+        r = run_cli("transfer", *args, "--out", str(tmp_path / "o"))
+        lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
+        assert r.returncode == 2 and len(lines) == 1 and match in lines[0], r.stderr
