@@ -1,0 +1,57 @@
+"""The transfer benchmark: does the gap report predict success? Policies x held-out domains through `s2r transfer`.
+
+    python scripts/make_transfer_policies.py --recipe-run runs/learning/critic_recipe_s0   # the bundles, once
+    python scripts/bench_transfer.py --bundles runs/transfer_policies/bundles/* [--episodes 100]
+
+Resumable pair by pair (s2r transfer keeps each finished pair in OUT/pairs/). At the end it prints the table and the
+headline metric's figures (pooled Pearson r, Spearman rho within each policy, MMRV, the leave-one-domain-out
+predictions within 10 points) and writes results/transfer_<tag>.json (command, commit, figures, every pair).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.io import write_json  # noqa: E402
+from s2r.randomizers.profiles import domain_names  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bundles", type=Path, nargs="+", required=True)
+    ap.add_argument("--domains", nargs="+", default=domain_names())
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--log-episodes", type=int, default=8)
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer")
+    ap.add_argument("--tag", default=time.strftime("%Y-%m-%d"))
+    args = ap.parse_args()
+    cmd = ["transfer", "--policies", *map(str, args.bundles), "--domains", *args.domains, "--out", str(args.out),
+           "--episodes", str(args.episodes), "--log-episodes", str(args.log_episodes)]
+    t0 = time.time()
+    subprocess.run([sys.executable, "-m", "s2r", *cmd], check=True, cwd=ROOT)
+    res = json.loads((args.out / "transfer.json").read_text())
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=ROOT).stdout.strip()
+    h = res["headline"]
+    summary = dict(command="s2r " + " ".join(cmd), commit=commit, date=time.strftime("%Y-%m-%d"),
+                   wall_min=(time.time() - t0) / 60, headline=h,
+                   metrics={m: {k: v for k, v in s.items()} for m, s in res["metrics"].items()},
+                   pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")}
+                          for p in res["pairs"]])
+    write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
+    print(f"\n{len(res['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
+          f"{h['spearman_within']}, MMRV {h['mmrv']}, leave-one-domain-out within 10 points {h['lodo_within_10']}")
+    for m, s in res["metrics"].items():
+        print(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']}, Spearman within (worst) {s['spearman_within_max']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""Train and export the policies the transfer benchmark validates the gap score on: they must differ in
+robustness, so each is trained under another profile or at another scale (short runs: behaviour cloning, one
+critic-only update, no fine-tuning), and the default recipe's own cloned and fine-tuned policies join them.
+
+    python scripts/make_transfer_policies.py --out runs/transfer_policies \\
+        [--recipe-run runs/learning/critic_recipe_s0]      # adds its bc.pt and latest.pt
+
+Resumable policy by policy (a bundle that exists is kept). Writes results/transfer_policies.json: how each was
+made (command, commit), its held-out success under its own profile at the end of cloning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.io import write_json  # noqa: E402
+
+SHORT = ["--total-steps", "128", "--critic-warmup", "1", "--eval-episodes", "20", "--no-tensorboard",
+         "--time-limit-min", "0"]
+POLICIES = {  # name -> s2r train flags
+    "none_bc400": ["--profile", "none", "--demo-episodes", "400", "--bc-epochs", "10"],
+    "light_bc400": ["--profile", "light", "--demo-episodes", "400", "--bc-epochs", "10"],
+    "full_bc200": ["--profile", "full", "--demo-episodes", "200", "--bc-epochs", "6"],
+    "full_bc600": ["--profile", "full", "--demo-episodes", "600", "--bc-epochs", "10"],
+}
+
+
+def git_commit() -> str:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
+
+
+def s2r(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "s2r", *args], check=True, cwd=ROOT)
+
+
+def make(name: str, flags: list[str], out: Path) -> dict:
+    run_dir, bundle = out / "runs" / name, out / "bundles" / name
+    cmd = ["train", "--run-dir", str(run_dir), "--seed", "0", *flags, *SHORT]
+    t0 = time.time()
+    if not bundle.exists():
+        if not (run_dir / "summary.json").exists():
+            s2r(*cmd, *(["--resume"] if (run_dir / "config.json").exists() else []))
+        s2r("export", "--checkpoint", str(run_dir / "checkpoints" / "latest.pt"), "--out", str(bundle))
+    bc = json.loads((run_dir / "bc_eval.json").read_text())
+    return dict(name=name, bundle=str(bundle), command="s2r " + " ".join(cmd), commit=git_commit(),
+                held_out_success_own_profile=bc["success_rate"], minutes=(time.time() - t0) / 60)
+
+
+def from_recipe(run: Path, out: Path) -> list[dict]:
+    """The recipe run's cloned (bc.pt) and final (latest.pt) policies, exported."""
+    made = []
+    for name, ck in (("recipe_bc", "bc.pt"), ("recipe_final", "latest.pt")):
+        bundle = out / "bundles" / name
+        if not bundle.exists():
+            s2r("export", "--checkpoint", str(run / "checkpoints" / ck), "--out", str(bundle))
+        made.append(dict(name=name, bundle=str(bundle), command=f"s2r export --checkpoint {run}/checkpoints/{ck}",
+                         source_run=str(run), commit=git_commit()))
+    return made
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer_policies")
+    ap.add_argument("--recipe-run", type=Path, help="a default-recipe run whose bc.pt and latest.pt join the set")
+    ap.add_argument("--only", nargs="+", choices=list(POLICIES))
+    args = ap.parse_args()
+    made = [make(n, POLICIES[n], args.out) for n in (args.only or POLICIES)]
+    if args.recipe_run:
+        made += from_recipe(args.recipe_run, args.out)
+    write_json(ROOT / "results" / "transfer_policies.json", dict(date=time.strftime("%Y-%m-%d"), policies=made))
+    for m in made:
+        print(f"{m['name']:<14} {m['bundle']}  {m.get('held_out_success_own_profile', '')}")
+
+
+if __name__ == "__main__":
+    main()
