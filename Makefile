@@ -11,12 +11,12 @@ export PYTHONUNBUFFERED := 1
 setup: $(STAMP)
 
 # Idempotent: the venv, torch's CPU build first (a bare `torch` requirement would pull a CUDA build), the project
-# with its test extras, then the system's Vulkan driver if SAPIEN cannot render.
+# with its test and Ray extras, then the system's Vulkan driver if SAPIEN cannot render.
 $(STAMP): pyproject.toml scripts/setup_system.sh
 	@mkdir -p $(XDG_RUNTIME_DIR)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -e ".[test,ray]"
 	scripts/setup_system.sh $(PY)
 	@$(PY) -c "import cv2, torch, mani_skill, sapien, s2r.tasks; import gymnasium as gym; gym.spec('GraspDice-v1'); print('setup: ok (torch', torch.__version__, ', cv2', cv2.__version__, ')')"
 	@touch $(STAMP)

@@ -42,6 +42,11 @@ class EvalConfig:
     """film the first this many episodes (0: every one)"""
     video_fps: float = 10.0
     """frames per simulated second, rendered inside each waypoint (not one frame per decision)"""
+    ray: Optional[str] = None
+    """run the episodes on Ray actors, one simulator each (s2r/ray_eval.py): `local`, `auto` or HOST:PORT; the
+    same per-episode outcomes as a local run (needs `pip install 's2r[ray]'`)"""
+    ray_cpus: int = 0
+    """CPUs of a local Ray cluster (0: all)"""
 
 
 def agent_policy(agent):
@@ -136,15 +141,26 @@ def run(cfg: EvalConfig) -> dict:
 
     if (cfg.checkpoint is None) == (cfg.policy is None):
         raise UserError("pass exactly one of --checkpoint CKPT or --policy BUNDLE")
+    if cfg.ray:
+        from s2r.deploy.fleet import check_ray
+
+        check_ray()
+        if cfg.video is not None:
+            raise UserError("--video films in this process; drop --ray or --video")
     torch.set_num_threads(cfg.torch_threads)
     policy, env, source = _policy_and_env(cfg)
     env.profile = cfg.profile or env.profile
     env.reward_mode = cfg.reward_mode or env.reward_mode
-    envs = make_vector_env(env, cfg.num_envs)
-    try:
-        res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval", on_reel=_filming(cfg, envs, env))
-    finally:
-        envs.close()
+    if cfg.ray:
+        from s2r.ray_eval import evaluate_on_ray
+
+        res = evaluate_on_ray(cfg, env)
+    else:
+        envs = make_vector_env(env, cfg.num_envs)
+        try:
+            res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval", on_reel=_filming(cfg, envs, env))
+        finally:
+            envs.close()
     lo, hi = wilson_interval(sum(res["successes"]), len(res["successes"]))
     out = dict(source=source, profile=env.profile, episodes=cfg.episodes, seed=cfg.seed,
                success_rate=res["success_rate"], success_ci95=[lo, hi], returns=res["returns"],

@@ -43,6 +43,12 @@ class ReplayConfig:
     decode_threads: int = 2
     torch_threads: int = 2
     """threads of the policy's inference"""
+    ray: Optional[str] = None
+    """replay the logs on Ray (s2r/deploy/fleet.py): `local` (a cluster on this machine), `auto` (the running
+    cluster, else a local one) or a cluster's HOST:PORT; one actor per CPU, the bundle loaded once per actor;
+    the same report.json, plus fleet.json / fleet.png (needs `pip install 's2r[ray]'`)"""
+    ray_cpus: int = 0
+    """CPUs of a local Ray cluster (0: all)"""
 
 
 def _inputs(cfg: ReplayConfig) -> list[Path]:
@@ -52,6 +58,12 @@ def _inputs(cfg: ReplayConfig) -> list[Path]:
     from .bundle import check_bundle_files
     from .reader import LogError, check_file
 
+    if cfg.ray:
+        from .fleet import check_ray
+
+        check_ray()
+        if cfg.rerun is not None:
+            raise UserError("--rerun writes one recording in one process; drop --ray or --rerun")
     try:
         check_bundle_files(Path(cfg.policy))
     except ValueError as e:
@@ -91,6 +103,12 @@ def run(cfg: ReplayConfig) -> dict:
     out = Path(cfg.out)
     made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    if cfg.ray:
+        from .fleet import replay_on_ray
+
+        t0 = time.time()
+        files_out, errors, rows, cameras = replay_on_ray(cfg, files, policy)
+        return _write_reports(cfg, policy, rows, out, files_out, errors, time.time() - t0, cameras)
     writer = OutputLog(out / "replay.mcap")
     if cfg.rerun is not None:
         from .rerun_log import RerunLog
@@ -122,10 +140,10 @@ def run(cfg: ReplayConfig) -> dict:
     if rp.rerun is not None:
         rp.rerun.close(keep=bool(files_out))
     rp.pool.shutdown()
-    return _write_reports(cfg, policy, rp, out, files_out, errors, time.time() - t0, writer.cameras)
+    return _write_reports(cfg, policy, rp.csv_rows, out, files_out, errors, time.time() - t0, writer.cameras)
 
 
-def _write_reports(cfg: ReplayConfig, policy, rp, out: Path, files_out: list, errors: list, dt: float,
+def _write_reports(cfg: ReplayConfig, policy, csv_rows: list, out: Path, files_out: list, errors: list, dt: float,
                    cameras: dict) -> dict:
     import csv
     import io
@@ -145,11 +163,18 @@ def _write_reports(cfg: ReplayConfig, policy, rp, out: Path, files_out: list, er
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["topic", "stamp_ns"] + policy.meta["action"]["layout"])
-    w.writerows(rp.csv_rows)
+    w.writerows(csv_rows)
     write_text(out / "actions.csv", buf.getvalue())
     write_json(out / "report.json", report)
     write_text(out / "report.md", markdown_report(report))
     if cfg.copy_camera and cameras:  # the layout for this replay.mcap's own topics
         write_json(out / "foxglove_layout.json", foxglove_layout(cameras, len(policy.meta["action"]["layout"])))
+    if cfg.ray or len(files_out) + len(errors) > 1:  # many logs: one line each
+        from .fleet import fleet_figure, fleet_summary
+
+        fleet = fleet_summary(report)
+        write_json(out / "fleet.json", fleet)
+        if cfg.figures:
+            fleet_figure(fleet, out / "fleet.png")
     return dict(report=str(out / "report.json"), frames=frames, frames_per_s=report["frames_per_s"],
                 files=len(files_out), errors=len(errors))
