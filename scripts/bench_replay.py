@@ -23,6 +23,41 @@ import cv2
 import numpy as np
 
 
+def split_log(path: Path, parts: int) -> Path:
+    """The benchmark log cut into ``parts`` logs of consecutive frames (a fleet's many files), in a folder."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    folder = path.parent / f"{path.stem}_x{parts}"
+    folder.mkdir(exist_ok=True)
+    with open(path, "rb") as f:
+        msgs = list(make_reader(f).iter_messages())
+    per = -(-len(msgs) // parts)
+    for k in range(parts):
+        with open(folder / f"part_{k}.mcap", "wb") as out:
+            w = Writer(out, compression="zstd")
+            w.start(profile="ros2", library="s2r bench")
+            schema, channel = msgs[0][0], msgs[0][1]
+            sid = w.register_schema(schema.name, schema.encoding, schema.data)
+            cid = w.register_channel(channel.topic, channel.message_encoding, sid)
+            for _, _, m in msgs[k * per:(k + 1) * per]:
+                w.add_message(cid, m.log_time, m.data, m.publish_time)
+            w.finish()
+    return folder
+
+
+def replay(policy: Path, mcap: Path, out: Path, extra: list[str]) -> dict:
+    cmd = [sys.executable, "-m", "s2r", "replay", "--policy", str(policy), "--mcap", str(mcap), "--out", str(out),
+           *extra]
+    t = time.time()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        print(r.stderr[-3000:])
+        raise SystemExit(r.returncode)
+    rep = json.loads((out / "report.json").read_text())
+    return dict(frames=rep["frames"], frames_per_s=rep["frames_per_s"], process_wall_s=time.time() - t)
+
+
 def write_log(path: Path, gb: float) -> tuple[int, int]:
     from mcap_ros2.writer import Writer
 
@@ -62,6 +97,9 @@ def main() -> None:
     ap.add_argument("--gb", type=float, default=1.0)
     ap.add_argument("--keep", action="store_true")
     ap.add_argument("--copy-camera", action="store_true", help="also copy the 1 GB of frames into replay.mcap")
+    ap.add_argument("--ray", action="store_true", help="also: the log split into --parts files, replayed in one "
+                    "process and on a local Ray cluster (--ray local), frames/s of each, cluster start-up excluded")
+    ap.add_argument("--parts", type=int, default=8)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="s2r-bench-replay-"))
     if args.policy is None:
@@ -90,6 +128,15 @@ def main() -> None:
           f"({res['frames_per_s_incl_startup']:.0f} frames/s with process start-up); peak RSS "
           f"{res['peak_rss_gb']:.2f} GB on a {res['log_gb']:.2f} GB log")
     print(json.dumps(res))
+    if args.ray:
+        folder = split_log(log, args.parts)
+        extra = [] if args.copy_camera else ["--no-copy-camera"]
+        local = replay(args.policy, folder, tmp / "local", extra)
+        fleet = replay(args.policy, folder, tmp / "ray", extra + ["--ray", "local"])
+        print(f"{args.parts} files: one process {local['frames_per_s']:.0f} frames/s, Ray (local cluster, "
+              f"{os.cpu_count()} CPUs) {fleet['frames_per_s']:.0f} frames/s = "
+              f"{fleet['frames_per_s'] / local['frames_per_s']:.0%} (cluster and actor start-up excluded)")
+        print(json.dumps(dict(parts=args.parts, local=local, ray=fleet)))
     if not args.keep:
         import shutil
 

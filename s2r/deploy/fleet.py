@@ -66,6 +66,9 @@ class ReplayWorker:
         torch.set_num_threads(self.cfg.torch_threads)
         self.rp = Replayer(load_policy(self.cfg.policy), self.cfg)
 
+    def ready(self) -> bool:
+        return True
+
     def replay(self, path: str) -> dict:
         from .reader import LogError
         from .replayer import OutputLog
@@ -84,9 +87,12 @@ class ReplayWorker:
         return dict(file=path, report=rep, csv_rows=self.rp.csv_rows, cameras=writer.cameras if writer else {})
 
 
-def replay_on_ray(cfg, files: list[Path], policy) -> tuple[list, list, list, dict]:
+def replay_on_ray(cfg, files: list[Path], policy) -> tuple[list, list, list, dict, float]:
     """The logs over a pool of actors (one per CPU the cluster offers, at most one per log). Returns the per-file
-    reports in input order, the errors, the actions.csv rows and the camera topics written."""
+    reports in input order, the errors, the actions.csv rows, the camera topics written and the seconds from the
+    actors being ready (the bundle loaded in each; the cluster's and the actors' start-up excluded) to the end."""
+    import time
+
     import ray
     from ray.util import ActorPool
 
@@ -98,7 +104,10 @@ def replay_on_ray(cfg, files: list[Path], policy) -> tuple[list, list, list, dic
     actor = ray.remote(num_cpus=1)(ReplayWorker)
     cfg_dict = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
     cfg_dict.update(ray=None, decode_threads=1, torch_threads=1)  # one CPU per actor: Ray schedules the rest
-    pool = ActorPool([actor.remote(cfg_dict) for _ in range(n)])
+    actors = [actor.remote(cfg_dict) for _ in range(n)]
+    ray.get([a.ready.remote() for a in actors])
+    t0 = time.time()
+    pool = ActorPool(actors)
     results = {}
     bar = tqdm(total=len(files), desc="fleet replay", unit="log")
     for f in files:
@@ -120,7 +129,7 @@ def replay_on_ray(cfg, files: list[Path], policy) -> tuple[list, list, list, dic
         files_out.append(r["report"])
         rows += r["csv_rows"]
         cameras.update(r["cameras"])
-    return files_out, errors, rows, cameras
+    return files_out, errors, rows, cameras, time.time() - t0
 
 
 def fleet_summary(report: dict) -> dict:

@@ -106,9 +106,8 @@ def run(cfg: ReplayConfig) -> dict:
     if cfg.ray:
         from .fleet import replay_on_ray
 
-        t0 = time.time()
-        files_out, errors, rows, cameras = replay_on_ray(cfg, files, policy)
-        return _write_reports(cfg, policy, rows, out, files_out, errors, time.time() - t0, cameras)
+        files_out, errors, rows, cameras, dt = replay_on_ray(cfg, files, policy)
+        return _write_reports(cfg, policy, rows, out, files_out, errors, dt, cameras)
     writer = OutputLog(out / "replay.mcap")
     if cfg.rerun is not None:
         from .rerun_log import RerunLog
