@@ -8,6 +8,7 @@ BUNDLE=${1:?bundle folder}; LOGS=${2:?folder of .mcap logs}; OUT=${3:?output fol
 PY=${PY:-.venv/bin/python}
 RAY=$(dirname "$PY")/ray
 PORT=${PORT:-6391}
+export RAY_AUTH_MODE=${RAY_AUTH_MODE:-token}  # every node and the driver send the token in ~/.ray/auth_token
 trap '"$RAY" stop --force >/dev/null 2>&1 || true' EXIT
 "$RAY" start --head --num-cpus 1 --port "$PORT" --include-dashboard false --node-manager-port 6392 \
     --object-manager-port 6393 --min-worker-port 11000 --max-worker-port 11199 --disable-usage-stats >/dev/null
