@@ -18,6 +18,7 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Optional
 
 from s2r.config import SEEDS, EnvConfig
 from s2r.errors import UserError
@@ -44,6 +45,8 @@ class TransferConfig:
     video: bool = True
     """film each pair's first episode (videos/POLICY__DOMAIN/)"""
     torch_threads: int = 2
+    ray: Optional[str] = None
+    """run each pair's closed-loop episodes on Ray (`s2r eval --ray`: local, auto or HOST:PORT); no videos then"""
     calibrate: bool = True
     """fit each bundle's success-from-gap calibration and write it beside the bundle (calibration.json), where
     `s2r replay` reads it to report predicted_success"""
@@ -67,6 +70,10 @@ def _check(cfg: TransferConfig) -> None:
     from s2r.deploy.bundle import BundleError, check_bundle_files
     from s2r.randomizers import ProfileError, load_profile
 
+    if cfg.ray:
+        from s2r.deploy.fleet import check_ray
+
+        check_ray()
     if not cfg.policies or not cfg.domains:
         raise UserError("give at least one --policies BUNDLE and one --domains DOMAIN")
     if cfg.episodes < 1 or cfg.log_episodes < 1:
@@ -120,8 +127,8 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     gap = gap_metrics(json.loads((rep_dir / "report.json").read_text()))
     ev_path = out / "eval" / f"{pname}__{dname}.json"
     evaluate(EvalConfig(out=ev_path, policy=Path(policy), episodes=cfg.episodes, seed=cfg.seed, profile=domain,
-                        num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, video_episodes=1,
-                        video=out / "videos" / f"{pname}__{dname}" if cfg.video else None))
+                        num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, video_episodes=1, ray=cfg.ray,
+                        video=out / "videos" / f"{pname}__{dname}" if cfg.video and not cfg.ray else None))
     ev = json.loads(ev_path.read_text())
     pair = dict(policy=pname, bundle=str(policy), domain=dname, domain_source=domain, gap=gap,
                 success_rate=ev["success_rate"], successes=int(sum(ev["successes"])), episodes=ev["episodes"],

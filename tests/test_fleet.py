@@ -81,3 +81,4 @@ def test_without_ray_the_flag_says_what_to_install_in_one_line(bundle, tmp_path)
         r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=ROOT, timeout=120)
         lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
         assert r.returncode == 2 and len(lines) == 1 and "pip install 's2r[ray]'" in lines[0], r.stderr
+
