@@ -187,6 +187,14 @@ def markdown_report(report: dict) -> str:
                 why = t.get("error") or (t.get("depth") or {}).get("note", "")
                 lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | {why} | | | |")
         for t in f["topics"]:
+            pred = t.get("prediction") or {}
+            if pred.get("predicted_success") is not None:
+                lo, hi = pred["interval95"]
+                lines += ["", f"`{t['topic']}`: **predicted success {pred['predicted_success']:.0%}** (95% interval "
+                          f"{lo:.0%}-{hi:.0%}) from {pred['metric']} {pred['gap']:.4g} (the bundle's calibration.json)"]
+            elif pred.get("note"):
+                lines += ["", f"`{t['topic']}`: no predicted success: {pred['note']}"]
+        for t in f["topics"]:
             if t.get("figures"):
                 lines += ["", f"### `{t['topic']}`", "", f"Crop: {t['crop']['note']}", ""]
                 lines += [f"![{k}]({v})" for k, v in t["figures"].items()]
