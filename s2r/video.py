@@ -50,3 +50,22 @@ def write_mp4(path: str | Path, frames: list[np.ndarray], fps: float) -> Path:
             w.append_data(f)
     tmp.replace(path)
     return path
+
+
+def write_gif(path: str | Path, mp4: str | Path, fps: float = 10.0, width: int = 384) -> Path:
+    """A looping GIF of an mp4 (the README's picture of a grasp), scaled to ``width``, written atomically."""
+    import cv2
+    import imageio.v2 as imageio
+    from PIL import Image
+
+    frames = []
+    with imageio.get_reader(str(mp4)) as r:
+        for f in r:
+            h = int(round(f.shape[0] * width / f.shape[1]))
+            frames.append(Image.fromarray(cv2.resize(f, (width, h), interpolation=cv2.INTER_AREA)))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name("." + path.stem + ".tmp.gif")
+    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0, optimize=True)
+    tmp.replace(path)
+    return path
