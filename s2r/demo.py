@@ -18,11 +18,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "mcap"
+PRETRAINED = ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"
+"""the default recipe's policy (scripts/make_pretrained.py; its provenance.json says how it was made)"""
 
 # (demo scale, smoke-test scale) of each step
 SCALE = {
     "preview": (16, 2), "demos": (20, 2), "train_steps": (1024, 64), "train_demos": (150, 3), "bc_epochs": (6, 1),
-    "eval": (20, 2), "reference": (30, 4), "record": (4, 1),
+    "eval": (20, 2), "reference": (30, 4), "record": (4, 1), "pretrained_eval": (50, 2),
 }
 
 
@@ -47,7 +49,8 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     out.mkdir(parents=True)
     start = time.time()
     print("s2r demo: the pipeline end to end at a small scale. This is a DEMO run: its short training shows the "
-          "machinery, not the recipe's success rate.", flush=True)
+          "machinery, not the recipe's success rate; the pretrained bundle (the default recipe's policy) shows "
+          "that.", flush=True)
     steps = [
         ("randomization previews (profile full)", ["preview", "--out", str(out / "preview"), "--num", str(n["preview"]),
                                                    "--sheet-cols", "5"] + (["--no-sheet", "--size", "64"] if smoke else [])),
@@ -65,10 +68,17 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
           "--format", "onnx", "--reference-episodes", str(n["reference"])]),
         ("record a simulated wrist-camera log as ROS 2 MCAP",
          ["record", "--out", str(out / "sim.mcap"), "--episodes", str(n["record"]), "--seed", "100"]),
-        ("replay the sim log through the bundle: domain-gap report",
-         ["replay", "--policy", str(out / "bundle"), "--mcap", str(out / "sim.mcap"), "--out", str(out / "replay_sim"),
-          "--rerun", str(out / "replay_sim" / "replay.rrd")]),
     ]
+    pre = PRETRAINED if (PRETRAINED / "policy.json").exists() else None
+    replayed = pre or out / "bundle"  # a trained encoder's gap numbers mean something; a demo-scale one's do not
+    if pre is not None:
+        steps.append(("the pretrained bundle (the default recipe's policy): held-out seeds, the first 3 filmed",
+                      ["eval", "--policy", str(pre), "--episodes", str(n["pretrained_eval"]), "--out",
+                       str(out / "pretrained_eval.json"), "--video", str(out / "video_pretrained"),
+                       "--video-episodes", "3"]))
+    steps.append((f"replay the sim log through {'the pretrained' if pre else 'the demo'} bundle: domain-gap report",
+                  ["replay", "--policy", str(replayed), "--mcap", str(out / "sim.mcap"), "--out",
+                   str(out / "replay_sim"), "--rerun", str(out / "replay_sim" / "replay.rrd")]))
     total = len(steps) + 1
     for i, (title, args) in enumerate(steps, 1):
         print(f"\n[{i}/{total}] {title}", flush=True)
@@ -77,19 +87,31 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
         print(f"      -> {json.dumps(res)[:300]}  ({time.time() - t:.0f} s)", flush=True)
     print(f"\n[{total}/{total}] replay the real logs in {SHARED}", flush=True)
     if SHARED.is_dir():
-        res = s2r("replay", "--policy", str(out / "bundle"), "--mcap", str(SHARED), "--out", str(out / "replay_real"),
+        res = s2r("replay", "--policy", str(replayed), "--mcap", str(SHARED), "--out", str(out / "replay_real"),
                   allow_fail=True)
         print(f"      -> {out / 'replay_real' / 'report.md'}: {json.dumps(res)[:300]}", flush=True)
     else:
         print(f"      {SHARED} is absent: skipped (bring your own log: s2r replay --policy ... --mcap FILE)")
     print(f"\ndemo finished in {(time.time() - start) / 60:.1f} min; results under {out}/")
-    videos = sorted((out / "video").glob("*.mp4"))
-    print(f"watch: {videos[0] if videos else '(no video)'} (an episode of the demo's policy); "
+    print(f"watch: {_video(out)}; "
           f"rerun {out / 'replay_sim' / 'replay.rrd'} (the replay); replay.mcap + foxglove_layout.json in "
           f"{out / 'replay_sim'} for Foxglove")
     print("the full recipe: s2r train --run-dir runs/full   (then: s2r eval --checkpoint runs/full/checkpoints/latest.pt "
           "--episodes 100 --seed 2000000 --out runs/full/eval.json)")
     return 0
+
+
+def _video(out: Path) -> str:
+    """The video to watch: a grasp of the pretrained policy if one was filmed, else the demo policy's episode."""
+    ev = out / "pretrained_eval.json"
+    if ev.exists():
+        r = json.loads(ev.read_text())
+        for k, ok in enumerate(r["successes"][:3]):
+            if ok:
+                mp4 = out / "video_pretrained" / f"episode_{r['seed'] + k}.mp4"
+                return f"{mp4} (a grasp of the pretrained policy)"
+    videos = sorted((out / "video").glob("*.mp4"))
+    return f"{videos[0]} (an episode of the demo's policy)" if videos else "(no video)"
 
 
 if __name__ == "__main__":

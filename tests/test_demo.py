@@ -20,3 +20,7 @@ def test_demo_pipeline_smoke(tmp_path):
     rep = json.loads((out / "replay_sim" / "report.json").read_text())
     assert rep["frames"] > 0
     assert len(list((out / "video").glob("episode_*.mp4"))) == 1 and "watch: " in r.stdout
+    if (ROOT / "s2r" / "pretrained" / "gen3_grasp_dice" / "policy.json").exists():  # the recipe's policy, shipped
+        ev = json.loads((out / "pretrained_eval.json").read_text())
+        assert ev["episodes"] == 2 and len(list((out / "video_pretrained").glob("episode_*.mp4"))) == 2
+        assert json.loads((out / "replay_sim" / "report.json").read_text())["policy"].endswith("gen3_grasp_dice")
