@@ -44,14 +44,15 @@ def s2r(*args: str) -> None:
 def make(name: str, flags: list[str], out: Path) -> dict:
     run_dir, bundle = out / "runs" / name, out / "bundles" / name
     cmd = ["train", "--run-dir", str(run_dir), "--seed", "0", *flags, *SHORT]
-    t0 = time.time()
-    if not bundle.exists():
+    t0, made_now = time.time(), not bundle.exists()
+    if made_now:
         if not (run_dir / "summary.json").exists():
             s2r(*cmd, *(["--resume"] if (run_dir / "config.json").exists() else []))
         s2r("export", "--checkpoint", str(run_dir / "checkpoints" / "latest.pt"), "--out", str(bundle))
     bc = json.loads((run_dir / "bc_eval.json").read_text())
     return dict(name=name, bundle=str(bundle), command="s2r " + " ".join(cmd), commit=git_commit(),
-                held_out_success_own_profile=bc["success_rate"], minutes=(time.time() - t0) / 60)
+                held_out_success_own_profile=bc["success_rate"],
+                minutes=(time.time() - t0) / 60 if made_now else None)
 
 
 def from_recipe(run: Path, out: Path) -> list[dict]:
