@@ -36,6 +36,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, help="a finished default-recipe run (else one is trained)")
     ap.add_argument("--episodes", type=int, default=300)
+    ap.add_argument("--results", type=Path, help="the run's bench_learning result JSON, kept in the provenance")
     args = ap.parse_args()
     run = args.run or ROOT / "runs" / "pretrained"
     train_cmd = f"s2r train --run-dir {run}"
@@ -54,7 +55,8 @@ def main() -> None:
         made_by="scripts/make_pretrained.py", date=time.strftime("%Y-%m-%d"), commit=commit, train_command=train_cmd,
         train_commit=cfg.get("commit"), run_summary=json.loads((run / "summary.json").read_text()),
         test=dict(seeds=[ev["seed"], ev["seed"] + ev["episodes"] - 1], success_rate=ev["success_rate"],
-                  success_ci95=ev["success_ci95"], successes=int(sum(ev["successes"])), episodes=ev["episodes"])))
+                  success_ci95=ev["success_ci95"], successes=int(sum(ev["successes"])), episodes=ev["episodes"]),
+        learning_benchmark=json.loads(args.results.read_text()) if args.results else None))
     first_win = next(k for k, ok in enumerate(ev["successes"][:10]) if ok)
     write_gif(ROOT / "docs" / "img" / "grasp.gif", tmp / "video" / f"episode_{ev['seed'] + first_win}.mp4")
     shutil.rmtree(BUNDLE, ignore_errors=True)
