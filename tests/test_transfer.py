@@ -57,7 +57,7 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     (tmp_path / "mine.yaml").write_text("name: mine\nbase: full\nlighting: {ambient: [0.7, 0.8]}\n")
     out = tmp_path / "t"
     args = ["transfer", "--policies", str(pol), "--domains", "grey_dice", "overexposed", str(tmp_path / "mine.yaml"),
-            "--out", str(out), "--episodes", "2", "--log-episodes", "1"]
+            "--out", str(out), "--episodes", "2", "--log-episodes", "1", "--num-envs", "1"]
     r = run_cli(*args, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads((out / "transfer.json").read_text())
