@@ -36,3 +36,14 @@ def test_pearson_spearman_and_mmrv_on_small_tables():
     assert mmrv(success, success) == 0.0
     assert spearman([1, 1, 2], [1, 2, 3]) == pytest.approx(np.sqrt(3) / 2)  # ties share rank 1.5
     assert np.isnan(pearson([1, 1], [1, 2]))
+
+
+def test_action_gap_is_in_sim_standard_deviations_with_a_floor():
+    from s2r.gap.metrics import ACTION_STD_FLOOR, action_gap
+
+    rng = np.random.default_rng(0)
+    sim = np.stack([rng.normal(0, 0.5, 4000), np.ones(4000)], 1)  # the second dimension never moves in sim
+    real = np.stack([rng.normal(0.5, 0.5, 4000), np.full(4000, 0.9)], 1)
+    g = action_gap(real, sim, ["dx", "gripper"])["w1_over_sim_std"]
+    assert g["dx"] == pytest.approx(1.0, abs=0.05)  # a shift of one sim std
+    assert g["gripper"] == pytest.approx(0.1 / ACTION_STD_FLOOR, rel=1e-6)  # 2, not 10^5

@@ -84,8 +84,13 @@ def color_gap(real_hist: np.ndarray, sim_hist: np.ndarray, real_mean: np.ndarray
                 mean_shift=float(np.abs(real_mean - sim_mean).mean()))
 
 
+ACTION_STD_FLOOR = 0.05
+"""the smallest sim spread an action gap is measured in (normalized units; the range is 2): a dimension the policy
+holds still in simulation (a gripper kept open) would otherwise turn any real movement into a gap of 10^4"""
+
+
 def action_gap(real: np.ndarray, sim: np.ndarray, names: Optional[list[str]] = None) -> dict:
-    std = sim.std(0) + 1e-6
+    std = np.maximum(sim.std(0), ACTION_STD_FLOOR)
     w = [wasserstein_1d(real[:, i], sim[:, i]) / std[i] for i in range(sim.shape[1])]
     names = names or [f"a{i}" for i in range(sim.shape[1])]
     return dict(w1_over_sim_std=dict(zip(names, [float(v) for v in w])), mean_w1_over_sim_std=float(np.nanmean(w)),
