@@ -78,7 +78,8 @@ def _render(name: str, render) -> dict:
 def _relative_paths(data: dict, folder: Path) -> None:
     """A file's image_dir is relative to the file, so a domain folder can be moved or shared whole."""
     tex = data.get("texture")
-    if isinstance(tex, dict) and tex.get("image_dir") and not Path(tex["image_dir"]).is_absolute():
+    if isinstance(tex, dict) and isinstance(tex.get("image_dir"), str) and tex["image_dir"] \
+            and not Path(tex["image_dir"]).is_absolute():
         tex["image_dir"] = str((folder / tex["image_dir"]).resolve())
 
 
