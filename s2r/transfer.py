@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
@@ -218,4 +218,4 @@ def _plot(pairs: list[dict], result: dict, path: Path) -> None:
     savefig(fig, path)
 
 
-__all__ = ["TransferConfig", "run", "field"]
+__all__ = ["TransferConfig", "run"]

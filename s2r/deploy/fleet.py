@@ -87,7 +87,7 @@ class ReplayWorker:
         return dict(file=path, report=rep, csv_rows=self.rp.csv_rows, cameras=writer.cameras if writer else {})
 
 
-def replay_on_ray(cfg, files: list[Path], policy) -> tuple[list, list, list, dict, float]:
+def replay_on_ray(cfg, files: list[Path]) -> tuple[list, list, list, dict, float]:
     """The logs over a pool of actors (one per CPU the cluster offers, at most one per log). Returns the per-file
     reports in input order, the errors, the actions.csv rows, the camera topics written and the seconds from the
     actors being ready (the bundle loaded in each; the cluster's and the actors' start-up excluded) to the end."""

@@ -106,7 +106,8 @@ def run(cfg: ReplayConfig) -> dict:
     if cfg.ray:
         from .fleet import replay_on_ray
 
-        files_out, errors, rows, cameras, dt = replay_on_ray(cfg, files, policy)
+        rp.pool.shutdown()  # the actors decode; this process only writes the report
+        files_out, errors, rows, cameras, dt = replay_on_ray(cfg, files)
         return _write_reports(cfg, policy, rows, out, files_out, errors, dt, cameras)
     writer = OutputLog(out / "replay.mcap")
     if cfg.rerun is not None:
