@@ -14,17 +14,15 @@ import dataclasses
 class EvalWorker:
     """One Ray actor: the policy loaded once, one in-process simulator."""
 
-    def __init__(self, cfg_dict: dict, env_dict: dict):
+    def __init__(self, cfg, env):
         import torch
 
-        from s2r.config import EnvConfig
         from s2r.envs.vector import make_vector_env
-        from s2r.evaluate import EvalConfig, _policy_and_env
+        from s2r.evaluate import _policy_and_env
 
-        cfg = EvalConfig(**cfg_dict)
         torch.set_num_threads(1)
         self.policy = _policy_and_env(cfg)[0]
-        self.envs = make_vector_env(EnvConfig(**env_dict), 1, asynchronous=False)
+        self.envs = make_vector_env(env, 1, asynchronous=False)
 
     def run(self, seed: int, episodes: int) -> dict:
         from s2r.evaluate import evaluate
@@ -44,10 +42,9 @@ def evaluate_on_ray(cfg, env) -> dict:
     n = max(1, min(cfg.episodes, int(ray.cluster_resources().get("CPU", 1))))
     block = max(1, -(-cfg.episodes // (4 * n)))  # a few blocks per actor: a slow block does not idle the rest
     blocks = [(cfg.seed + s, min(block, cfg.episodes - s)) for s in range(0, cfg.episodes, block)]
-    cfg_dict = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
-    cfg_dict.update(ray=None, video=None)
+    one = dataclasses.replace(cfg, ray=None, video=None)
     actor = ray.remote(num_cpus=1)(EvalWorker)
-    pool = ActorPool([actor.remote(cfg_dict, dataclasses.asdict(env)) for _ in range(n)])
+    pool = ActorPool([actor.remote(one, env) for _ in range(n)])
     out = {}
     bar = tqdm(total=cfg.episodes, desc="eval (ray)", unit="ep")
     for r in pool.map_unordered(lambda a, b: a.run.remote(*b), blocks):

@@ -158,7 +158,7 @@ def run(cfg: TransferConfig) -> dict:
                               log_seed=cfg.log_seed, domains=list(cfg.domains),
                               policies=[str(p) for p in cfg.policies]))
     write_json(out / "transfer.json", result)
-    _plot(pairs, result, out / "transfer.png")
+    plot_pairs(pairs, result, out / "transfer.png")
     if cfg.calibrate:
         _write_calibrations(cfg, names, result)
     print(_table(pairs, result))
@@ -186,7 +186,7 @@ def _table(pairs: list[dict], result: dict) -> str:
     return "\n".join(lines)
 
 
-def _plot(pairs: list[dict], result: dict, path: Path) -> None:
+def plot_pairs(pairs: list[dict], result: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

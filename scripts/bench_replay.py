@@ -30,19 +30,23 @@ def split_log(path: Path, parts: int) -> Path:
 
     folder = path.parent / f"{path.stem}_x{parts}"
     folder.mkdir(exist_ok=True)
-    with open(path, "rb") as f:
-        msgs = list(make_reader(f).iter_messages())
-    per = -(-len(msgs) // parts)
-    for k in range(parts):
-        with open(folder / f"part_{k}.mcap", "wb") as out:
-            w = Writer(out, compression="zstd")
-            w.start(profile="ros2", library="s2r bench")
-            schema, channel = msgs[0][0], msgs[0][1]
-            sid = w.register_schema(schema.name, schema.encoding, schema.data)
-            cid = w.register_channel(channel.topic, channel.message_encoding, sid)
-            for _, _, m in msgs[k * per:(k + 1) * per]:
-                w.add_message(cid, m.log_time, m.data, m.publish_time)
-            w.finish()
+    with open(path, "rb") as f:  # streamed: the log is 1 GB
+        reader = make_reader(f)
+        per = -(-reader.get_summary().statistics.message_count // parts)
+        out, w, cid = None, None, None
+        for i, (schema, channel, m) in enumerate(reader.iter_messages()):
+            if i % per == 0:
+                if w is not None:
+                    w.finish()
+                    out.close()
+                out = open(folder / f"part_{i // per}.mcap", "wb")
+                w = Writer(out, compression="zstd")
+                w.start(profile="ros2", library="s2r bench")
+                cid = w.register_channel(channel.topic, channel.message_encoding,
+                                         w.register_schema(schema.name, schema.encoding, schema.data))
+            w.add_message(cid, m.log_time, m.data, m.publish_time)
+        w.finish()
+        out.close()
     return folder
 
 

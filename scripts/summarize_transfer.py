@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from s2r.gap.calibration import summarize  # noqa: E402
 from s2r.io import write_json  # noqa: E402
-from s2r.transfer import _plot  # noqa: E402
+from s2r.transfer import plot_pairs  # noqa: E402
 
 
 def main() -> None:
@@ -29,9 +29,9 @@ def main() -> None:
     args = ap.parse_args()
     pairs = [json.loads(f.read_text()) for f in sorted((args.out / "pairs").glob("*.json"))]
     res = summarize(pairs)
-    _plot(pairs, res, args.out / "transfer.png")
+    plot_pairs(pairs, res, args.out / "transfer.png")
     if args.png:
-        _plot(pairs, res, args.png)
+        plot_pairs(pairs, res, args.png)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip()
     h = res["headline"]

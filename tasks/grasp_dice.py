@@ -111,10 +111,10 @@ class GraspDiceEnv(BaseEnv):
             else:
                 randomization = load_profile(randomization)
         self.randomizer = randomization
-        shader = (getattr(randomization, "render", None) or {}).get("shader")
-        if camera_override(shader):  # a domain's render settings: the wrist camera's shader
+        override = camera_override((getattr(randomization, "render", None) or {}).get("shader"))
+        if override:  # a domain's render settings: the wrist camera's shader
             sensors = dict(kwargs.get("sensor_configs") or {})
-            sensors["hand_camera"] = {**sensors.get("hand_camera", {}), **camera_override(shader)}
+            sensors["hand_camera"] = {**sensors.get("hand_camera", {}), **override}
             kwargs["sensor_configs"] = sensors
         self.episode_anchor, self.episode_index, self._scene = 0, 0, None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)

@@ -7,7 +7,7 @@ specular image-based-lighting term, as ``environment(R) * (F * lut.x + lut.y)``.
 map, so ``environment`` is SAPIEN's default black cubemap and the term is 0 whatever the table holds: the packs
 written here replace the table's read by zero and drop its binding (SAPIEN then never builds it), and the pixels
 are the stock packs' to the bit (``tests/test_task.py`` compares them). A scene that sets an environment map would
-need the table: s2r then leaves SAPIEN's own packs in place (``use_stock``).
+need the table: run it with ``S2R_STOCK_SHADERS=1`` (SAPIEN's own packs).
 
 The packs are generated from the installed SAPIEN's own files (nothing of them is kept in this repository) into a
 per-user cache keyed by SAPIEN's version and this patch's revision, written atomically.
@@ -79,11 +79,6 @@ def install() -> Path | None:
         return None  # a read-only home or an unknown SAPIEN: the stock packs still work, only slower to start
     sapien.pysapien.render._internal_set_shader_search_path(str(root))
     return root
-
-
-def use_stock() -> None:
-    """Back to SAPIEN's own packs (a scene with an environment map needs the real table)."""
-    sapien.pysapien.render._internal_set_shader_search_path(str(stock_dir()))
 
 
 def camera_override(shader: str | None) -> dict:

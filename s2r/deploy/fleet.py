@@ -55,14 +55,13 @@ def connect(address: str, num_cpus: int | None = None) -> None:
 class ReplayWorker:
     """One Ray actor: the bundle loaded once, whole logs replayed through s2r's own replayer."""
 
-    def __init__(self, cfg_dict: dict):
+    def __init__(self, cfg):
         import torch
 
         from .bundle import load_policy
-        from .replay import ReplayConfig
         from .replayer import Replayer
 
-        self.cfg = ReplayConfig(**cfg_dict)
+        self.cfg = cfg
         torch.set_num_threads(self.cfg.torch_threads)
         self.rp = Replayer(load_policy(self.cfg.policy), self.cfg)
 
@@ -102,9 +101,9 @@ def replay_on_ray(cfg, files: list[Path]) -> tuple[list, list, list, dict, float
     (Path(cfg.out) / "replay_mcap").mkdir(parents=True, exist_ok=True)
     n = max(1, min(len(files), int(ray.cluster_resources().get("CPU", 1))))
     actor = ray.remote(num_cpus=1)(ReplayWorker)
-    cfg_dict = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
-    cfg_dict.update(ray=None, decode_threads=1, torch_threads=1)  # one CPU per actor: Ray schedules the rest
-    actors = [actor.remote(cfg_dict) for _ in range(n)]
+    # one CPU per actor: the cluster's parallelism is the actors, not threads inside them
+    one = dataclasses.replace(cfg, ray=None, decode_threads=1, torch_threads=1)
+    actors = [actor.remote(one) for _ in range(n)]
     ray.get([a.ready.remote() for a in actors])
     t0 = time.time()
     pool = ActorPool(actors)

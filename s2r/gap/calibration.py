@@ -68,8 +68,8 @@ def fit(pairs: list[dict], metric: str) -> dict | None:
         return None
     b, a = np.polyfit(x, y, 1)
     resid = y - np.clip(a + b * x, 0, 1)
-    return dict(metric=metric, intercept=float(a), slope=float(b), residual_std=float(resid.std(ddof=2) if len(x) > 2
-                else 0.0), gap_range=[float(x.min()), float(x.max())], pairs=int(len(x)))
+    return dict(metric=metric, intercept=float(a), slope=float(b), residual_std=float(resid.std(ddof=2)),
+                gap_range=[float(x.min()), float(x.max())], pairs=int(len(x)))
 
 
 def predict(cal: dict, gap: float | None) -> dict:
