@@ -17,4 +17,4 @@ trap '"$RAY" stop --force >/dev/null 2>&1 || true' EXIT
     --runtime-env-agent-port 6406 --dashboard-agent-grpc-port 6407 --disable-usage-stats >/dev/null
 "$PY" -c "import ray; ray.init(address='127.0.0.1:$PORT', log_to_driver=False); n = [x for x in ray.nodes() if x['Alive']]; print(f'cluster: {len(n)} nodes, {int(ray.cluster_resources()[\"CPU\"])} CPUs')"
 "$PY" -m s2r replay --policy "$BUNDLE" --mcap "$LOGS" --out "$OUT" --ray "127.0.0.1:$PORT" --no-figures
-"$PY" -c "import json; f = json.load(open('$OUT/fleet.json')); print(f'fleet: {f[\"files\"]} logs, {f[\"errors\"]} refused, {f[\"frames\"]} frames'); [print(' ', l['file'].rsplit('/', 1)[-1], l.get('frames', l.get('error'))) for l in f['logs']]"
+"$PY" -c "import json; f = json.load(open('$OUT/fleet.json')); print(f'fleet: {f[\"files\"]} logs, {f[\"errors\"]} refused, {f[\"frames\"]} frames'); [print(' ', l['file'].rsplit('/', 1)[-1], l.get('topic', ''), l.get('frames', l.get('error'))) for l in f['logs']]"
