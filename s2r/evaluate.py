@@ -158,7 +158,10 @@ def run(cfg: EvalConfig) -> dict:
     else:
         envs = make_vector_env(env, cfg.num_envs)
         try:
-            res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval", on_reel=_filming(cfg, envs, env))
+            film = _Filming(cfg, envs, env) if cfg.video is not None else None
+            res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval", on_reel=film)
+            if film is not None:
+                film.close()
         finally:
             envs.close()
     lo, hi = wilson_interval(sum(res["successes"]), len(res["successes"]))
@@ -172,23 +175,35 @@ def run(cfg: EvalConfig) -> dict:
                 mean_return=out["mean_return"])
 
 
-def _filming(cfg: EvalConfig, envs, env):
-    """evaluate()'s on_reel for --video: each filmed episode's mp4 (None: not filming)."""
-    if cfg.video is None:
-        return None
-    from s2r.video import reel_frames, write_mp4
+class _Filming:
+    """evaluate()'s on_reel for --video: each filmed episode's mp4, composed and encoded in a thread while the
+    workers simulate the next round; close() waits for the last ones (and raises an encoder's error)."""
 
-    envs.call("film", cfg.video_fps)
-    last = cfg.seed + (cfg.video_episodes or cfg.episodes) - 1
+    def __init__(self, cfg: EvalConfig, envs, env):
+        from concurrent.futures import ThreadPoolExecutor
 
-    def on_reel(k: int, reel: dict) -> None:
-        seed = cfg.seed + k
-        if seed <= last:
-            write_mp4(Path(cfg.video) / f"episode_{seed}.mp4", reel_frames(reel, seed, env.max_episode_steps),
-                      cfg.video_fps)
-        if seed >= last:  # the rest of the evaluation runs at full speed
-            envs.call("film", 0)
-    return on_reel
+        self.cfg, self.envs, self.decisions = cfg, envs, env.max_episode_steps
+        self.last = cfg.seed + (cfg.video_episodes or cfg.episodes) - 1
+        self.pool, self.pending = ThreadPoolExecutor(max_workers=1, thread_name_prefix="video"), []
+        envs.call("film", cfg.video_fps)
+
+    def __call__(self, k: int, reel: dict) -> None:
+        seed = self.cfg.seed + k
+        if seed <= self.last:
+            self.pending.append(self.pool.submit(self._write, seed, reel))
+        if seed >= self.last:  # the rest of the evaluation runs at full speed
+            self.envs.call("film", 0)
+
+    def _write(self, seed: int, reel: dict) -> None:
+        from s2r.video import reel_frames, write_mp4
+
+        write_mp4(Path(self.cfg.video) / f"episode_{seed}.mp4", reel_frames(reel, seed, self.decisions),
+                  self.cfg.video_fps)
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True)
+        for f in self.pending:
+            f.result()
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
