@@ -76,7 +76,7 @@ def phases(run_dir: Path) -> dict:
         fine_tuning=dict(updates=len(tuning), decisions=len(tuning) * batch,
                          surrogate_share=sum(num(r, "pg_weight") > 0 for r in tuning) / len(tuning) if tuning else None,
                          explained_variance_mean=_mean([num(r, "explained_variance") for r in tuning]),
-                         explained_variance_last=num(tuning[-1], "explained_variance_ema") if tuning else None,
+                         explained_variance_last=num(tuning[-1], "explained_variance_window") if tuning else None,
                          eval_explained_variance_mean=_mean(ev_eval)),
         budget=_budget(run_dir), wall_time_min=float(rows[-1]["wall_time"]) / 60 if rows else None)
 

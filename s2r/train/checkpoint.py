@@ -9,7 +9,7 @@ import io
 import os
 import signal
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
@@ -31,8 +31,8 @@ class Progress:
     update: int = 0
     global_step: int = 0
     best: float = -1.0
-    ev_ema: float = 0.0
-    """the critic's explained variance, smoothed over updates: PPO's gradient waits for a critic"""
+    ev_window: list = field(default_factory=list)
+    """ev_moments of the last pg_gate_window updates: the gate's pooled explained variance"""
     last_eval: Optional[float] = None
     wall_offset: float = 0.0
     tuning_updates: int = 0
@@ -65,7 +65,7 @@ class Checkpoints:
         save_checkpoint(self.dir / name, dict(
             model=ln.policy.state_dict(), optimizer=ln.optimizer.state_dict(), update=update,
             global_step=p.global_step, rng=rng_state(), adr=ln.adr.state_dict() if ln.adr else None, best=p.best,
-            ev_ema=p.ev_ema, tuning_updates=p.tuning_updates, surrogate_updates=p.surrogate_updates,
+            ev_window=p.ev_window, tuning_updates=p.tuning_updates, surrogate_updates=p.surrogate_updates,
             config=to_dict(self.cfg), wall_time=p.wall_offset + time.time() - self.t_start,
             eval_success_rate=p.last_eval,
             **(dict(online=ln.agent.state_dict()) if ln.policy is not ln.agent else {})))
@@ -83,7 +83,7 @@ class Checkpoints:
         set_rng_state(ckpt["rng"])
         print(f"resumed {self.dir.parent} from {path.name} at update {ckpt['update']} (step {ckpt['global_step']})")
         return Progress(update=ckpt["update"], global_step=ckpt["global_step"], best=ckpt.get("best", -1.0),
-                        ev_ema=ckpt.get("ev_ema", 0.0), last_eval=ckpt.get("eval_success_rate"),
+                        ev_window=ckpt.get("ev_window", []), last_eval=ckpt.get("eval_success_rate"),
                         tuning_updates=ckpt.get("tuning_updates", 0), surrogate_updates=ckpt.get("surrogate_updates", 0),
                         wall_offset=ckpt["wall_time"])
 

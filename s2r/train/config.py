@@ -83,9 +83,14 @@ class TrainConfig:
     grasp needs (std 0.1), the surrogate's gradient is ~1/std times the BC term's, so at weight 1 its noise
     drowns the cloned policy (docs/decisions.md)"""
     pg_gate: float = 0.5
-    """the surrogate counts (weight pg_coef) only while the critic's explained variance, smoothed over updates
-    (EMA 0.9), is at least this: a critic that cannot fit values gives noise for advantages (the seed's failure);
-    until then the updates are BC on demos and relabelled visits (DAgger) and value regression (0: always on)"""
+    """the surrogate counts (weight pg_coef) only while the critic's explained variance over the last
+    pg_gate_window rollouts is at least this: a critic that cannot fit values gives noise for advantages (the
+    seed's failure); until then the updates are BC on demos and relabelled visits (DAgger) and value regression
+    (0: always on)"""
+    pg_gate_window: int = 10
+    """rollouts whose returns and values the gate's explained variance pools. One rollout holds ~10 episodes, and
+    their ratio swings with which of them failed (0.17-0.60 on one critic, and low whenever all succeed: little
+    variance to explain); the gate needs the critic's fit, not that noise (docs/decisions.md)"""
     critic_pretrain_epochs: int = 30
     """before fine-tuning, the critic regresses the demos' discounted returns for this many epochs (its MLP only,
     on the cloned encoder's features): the surrogate's gate then opens on a critic that starts from the expert's

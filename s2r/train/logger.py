@@ -11,7 +11,7 @@ from .config import TrainConfig
 
 FIELDS = ["global_step", "update", "wall_time", "sps", "rollout_sps", "eval_time", "success_rate", "episode_return",
           "episode_length", "episodes", "eval_success_rate", "policy_loss", "value_loss", "entropy", "approx_kl",
-          "clipfrac", "explained_variance", "explained_variance_ema", "eval_explained_variance", "pg_weight",
+          "clipfrac", "explained_variance", "explained_variance_window", "eval_explained_variance", "pg_weight",
           "surrogate_share", "critic_warmup", "bc_loss", "bc_coef",
           "context_loss", "learning_rate", "adr_progress"]
 

@@ -32,7 +32,8 @@ from .checkpoint import Checkpoints, Progress, StopFlag, prepare
 from .config import TrainConfig, to_dict
 from .dagger import AggregateSet
 from .logger import Logger
-from .losses import Diverged, Weights, compute_gae, explained_variance, ppo_update
+from .losses import (Diverged, Weights, compute_gae, ev_moments, explained_variance, pooled_explained_variance,
+                     ppo_update)
 from .rollout import CriticProbe, Rollout, bootstrap_value
 from .warm_start import behaviour_cloned, demonstrations, make_adr
 
@@ -130,7 +131,8 @@ def train_update(cfg: TrainConfig, ln: Learner, envs, rollout: Rollout, dagger: 
     # the clipped surrogate only once the critic explains enough of the returns: before that its advantages are
     # noise, and their gradient (~1/std the BC term's) walked the cloned policy off
     warmup = update <= cfg.critic_warmup  # the critic alone learns, from the cloned policy's rollouts
-    w = Weights(pg=cfg.pg_coef if p.ev_ema >= cfg.pg_gate and not warmup else 0.0,
+    gate_ev = pooled_explained_variance(p.ev_window)
+    w = Weights(pg=cfg.pg_coef if gate_ev >= cfg.pg_gate and not warmup else 0.0,
                 bc=cfg.bc_coef_final + (cfg.bc_coef - cfg.bc_coef_final) * frac,
                 lr=frac * cfg.learning_rate if cfg.anneal_lr else cfg.learning_rate, actor=not warmup)
     ln.optimizer.param_groups[0]["lr"] = w.lr
@@ -154,8 +156,7 @@ def train_update(cfg: TrainConfig, ln: Learner, envs, rollout: Rollout, dagger: 
     if ln.policy is not ln.agent:
         ema_step(ln.policy, ln.agent, cfg.ema_decay)
     ev = explained_variance(batch["returns"], batch["values"])
-    if np.isfinite(ev):
-        p.ev_ema = 0.9 * p.ev_ema + 0.1 * ev
+    p.ev_window = (p.ev_window + [ev_moments(batch["returns"], batch["values"])])[-max(1, cfg.pg_gate_window):]
     if not warmup:
         p.tuning_updates += 1
         p.surrogate_updates += w.pg > 0
@@ -163,7 +164,7 @@ def train_update(cfg: TrainConfig, ln: Learner, envs, rollout: Rollout, dagger: 
     return dict(global_step=p.global_step, update=update, rollout_sps=batch_size / t_rollout,
                 success_rate=mean(eps.successes), episode_return=mean(eps.returns),
                 episode_length=mean(eps.lengths), episodes=len(eps.successes), clipfrac=clipfrac,
-                explained_variance=ev, explained_variance_ema=p.ev_ema, pg_weight=w.pg, bc_coef=w.bc,
+                explained_variance=ev, explained_variance_window=pooled_explained_variance(p.ev_window), pg_weight=w.pg, bc_coef=w.bc,
                 learning_rate=w.lr, adr_progress=ln.adr.progress() if ln.adr else "", critic_warmup=int(warmup),
                 surrogate_share=p.surrogate_updates / p.tuning_updates if p.tuning_updates else "", **stats)
 

@@ -221,3 +221,18 @@ def ppo_update(agent: ActorCritic, optimizer, batch: dict, dagger, cfg: TrainCon
 def explained_variance(returns: torch.Tensor, values: torch.Tensor) -> float:
     var_y = returns.var()
     return float("nan") if var_y == 0 else float(1 - (returns - values).var() / var_y)
+
+
+def ev_moments(returns: torch.Tensor, values: torch.Tensor) -> list[float]:
+    """What pooled_explained_variance needs of one batch: n and the sums of y, y^2, e, e^2 (e = y - v)."""
+    y, e = returns.double(), (returns - values).double()
+    return [float(len(y)), float(y.sum()), float((y * y).sum()), float(e.sum()), float((e * e).sum())]
+
+
+def pooled_explained_variance(moments: list[list[float]]) -> float:
+    """The explained variance of several batches' returns and values taken together (from ev_moments)."""
+    if not moments:
+        return float("nan")
+    n, sy, syy, se, see = np.sum(np.asarray(moments, np.float64), axis=0)
+    var_y, var_e = syy / n - (sy / n) ** 2, see / n - (se / n) ** 2
+    return float("nan") if var_y <= 0 else float(1 - var_e / var_y)

@@ -112,7 +112,10 @@ class Rollout:
                 self.logprobs[step] = dist.log_prob(action).sum(1)
                 self.values[step] = agent.value(feat, o["state"], o["priv"])
             self.actions[step], self.teacher[step] = action, torch.as_tensor(is_teacher)
-            next_obs, reward, term, trunc, info = envs.step(action.clamp(-1, 1).numpy())
+            # the gripper is executed as a decision (open or closed), as in evaluation and on the robot: a sampled
+            # latent of -0.6 sent as is half-closes the fingers on the dice, and sampled rollouts then failed ~4 in
+            # 5 grasps the mean action made. The log-probability stays the latent's: the snap is part of the env
+            next_obs, reward, term, trunc, info = envs.step(decide(action).numpy())
             done = term | trunc
             # a time limit is not an end: the truncated episode's value goes on from its final observation
             # (ManiSkill's ppo_rgb.py does the same), so its last target is not its reward alone
