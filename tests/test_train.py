@@ -113,6 +113,21 @@ def test_discounted_returns_against_hand_computed_values():
     assert g[:2, 0].tolist() == [1 + 0.5 * 2, 2] and np.isnan(g[2, 0])
 
 
+def test_the_gates_pooled_explained_variance_is_that_of_the_batches_together():
+    from s2r.train.losses import ev_moments, explained_variance, pooled_explained_variance
+
+    # batch a: returns 0, 1 and values 0.5, 0.5; batch b: returns 2, 3 and values 2, 3 (exact)
+    a = (torch.tensor([0.0, 1.0]), torch.tensor([0.5, 0.5]))
+    b = (torch.tensor([2.0, 3.0]), torch.tensor([2.0, 3.0]))
+    # together: y = 0, 1, 2, 3 (population variance 1.25), residuals -0.5, 0.5, 0, 0 (variance 0.125)
+    pooled = pooled_explained_variance([ev_moments(*a), ev_moments(*b)])
+    assert pooled == pytest.approx(1 - 0.125 / 1.25)
+    # one batch alone: its own ratio (population form; explained_variance's unbiased ratio is the same)
+    assert pooled_explained_variance([ev_moments(*a)]) == pytest.approx(explained_variance(*a)) == pytest.approx(0.0)
+    assert np.isnan(pooled_explained_variance([])) and np.isnan(pooled_explained_variance([ev_moments(
+        torch.ones(3), torch.zeros(3))]))
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """One tiny uninterrupted run (one CLI call); the kill test's resumed run must end as it did, which also

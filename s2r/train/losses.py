@@ -166,7 +166,8 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
     adv = mb["advantages"]
     if cfg.norm_adv:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    pg_loss = clipped_surrogate(ratio, adv, cfg.clip_coef, learner)
+    # skipped while gated off: 0 x an overflowed ratio would put NaN into every gradient
+    pg_loss = clipped_surrogate(ratio, adv, cfg.clip_coef, learner) if w.pg else torch.zeros(())
     v_loss = value_loss(agent.value(feat, mb["state"], mb["priv"]), mb["values"], mb["returns"],
                         cfg.clip_coef if cfg.clip_vloss else None)
     ent = dist.entropy().sum(1).mean()

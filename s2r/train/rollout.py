@@ -107,14 +107,15 @@ class Rollout:
             with torch.no_grad():
                 feat = agent.features(image_input(o))
                 dist = agent.dist(feat, o["state"])
-                action = dist.sample() if sample else decide(dist.mean)
+                action = dist.sample() if sample else dist.mean  # the latent; executed through decide() below
                 action[is_teacher] = o["expert"][is_teacher]  # the teacher acts; PPO will not learn from it
                 self.logprobs[step] = dist.log_prob(action).sum(1)
                 self.values[step] = agent.value(feat, o["state"], o["priv"])
             self.actions[step], self.teacher[step] = action, torch.as_tensor(is_teacher)
             # the gripper is executed as a decision (open or closed), as in evaluation and on the robot: a sampled
-            # latent of -0.6 sent as is half-closes the fingers on the dice, and sampled rollouts then failed ~4 in
-            # 5 grasps the mean action made. The log-probability stays the latent's: the snap is part of the env
+            # latent of -0.6 sent as is half-closes the fingers on the dice (sampled rollouts succeeded 20% where
+            # the mean action did 86%). Log-probabilities stay the latent's: the snap is part of the env, and a
+            # snapped action's density under a narrow Gaussian (16 std away at std 0.03) overflowed the ratio
             next_obs, reward, term, trunc, info = envs.step(decide(action).numpy())
             done = term | trunc
             # a time limit is not an end: the truncated episode's value goes on from its final observation
