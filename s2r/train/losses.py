@@ -195,11 +195,14 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
 
 def ppo_update(agent: ActorCritic, optimizer, batch: dict, dagger, cfg: TrainConfig, w: Weights,
                g: torch.Generator) -> tuple[dict, float]:
-    """Epochs of minibatch steps over the flat rollout ``batch``; stops an epoch early past target_kl."""
+    """Epochs of minibatch steps over the flat rollout ``batch``. Past target_kl the policy stops for this update
+    and the epochs left fit the critic alone: the limit guards the policy's step, and cutting the value
+    regression with it left the critic two gradient steps a rollout (the KL of a BC-moved mean under a narrow
+    Gaussian passes 0.05 in nearly every update)."""
     n = len(batch["state"])
     mbs = n // cfg.num_minibatches
     clipfracs, stats = [], {}
-    for _ in range(cfg.update_epochs):
+    for epoch in range(cfg.update_epochs):
         perm = torch.randperm(n, generator=g)
         for s in range(0, n, mbs):
             idx = perm[s:s + mbs]
@@ -215,8 +218,31 @@ def ppo_update(agent: ActorCritic, optimizer, batch: dict, dagger, cfg: TrainCon
             optimizer.step()
             stats = {k: v.item() for k, v in st.items()}
         if cfg.target_kl is not None and stats["approx_kl"] > cfg.target_kl:
+            value_epochs(agent, optimizer, batch, cfg, cfg.update_epochs - epoch - 1, g)
             break
     return stats, float(np.mean(clipfracs))
+
+
+def value_epochs(agent: ActorCritic, optimizer, batch: dict, cfg: TrainConfig, epochs: int, g: torch.Generator):
+    """Critic-only minibatch steps on the rollout: the encoder's features once (the critic reads them detached,
+    and only the critic's weights get gradients, so they do not change)."""
+    if epochs <= 0:
+        return
+    n = len(batch["state"])
+    mbs = n // cfg.num_minibatches
+    with torch.no_grad():
+        feat = agent.features(image_input(batch))
+    for _ in range(epochs):
+        perm = torch.randperm(n, generator=g)
+        for s in range(0, n, mbs):
+            idx = perm[s:s + mbs]
+            v = agent.value(feat[idx], batch["state"][idx], batch["priv"][idx])
+            loss = cfg.vf_coef * value_loss(v, batch["values"][idx], batch["returns"][idx],
+                                            cfg.clip_coef if cfg.clip_vloss else None)
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            optimizer.step()
 
 
 def explained_variance(returns: torch.Tensor, values: torch.Tensor) -> float:
