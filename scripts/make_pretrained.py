@@ -2,7 +2,7 @@
 evaluated on 300 test seeds, with its provenance and the README's GIF of a grasp.
 
     python scripts/make_pretrained.py                         # trains: s2r train --run-dir runs/pretrained
-    python scripts/make_pretrained.py --run runs/learning/x   # or takes a finished default-recipe run
+    python scripts/make_pretrained.py --run runs/learning/x   # or takes a finished run (its flags are recorded)
 
 Writes the bundle (policy.pt, policy.json, sim_reference.npz, provenance.json: commit, command, the run's
 summary and the held-out figures) and docs/img/grasp.gif (the first filmed episode that succeeds).
@@ -32,14 +32,29 @@ def s2r(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "s2r", *args], check=True, cwd=ROOT)
 
 
+def train_command(cfg: dict) -> str:
+    """The `s2r train` command that made a run, from its config.json: the flags that differ from the defaults."""
+    from s2r.config import to_dict
+    from s2r.train.config import TrainConfig
+
+    default = to_dict(TrainConfig(run_dir=Path(cfg["run_dir"])))
+    flags = []
+    for k, v in cfg.items():
+        for kk, vv in (v.items() if isinstance(v, dict) else [(k, v)]):  # env and model flags are top-level
+            d = default.get(k, {}).get(kk) if isinstance(v, dict) else default.get(k)
+            if kk not in ("run_dir", "resume") and vv != d:
+                flags.append(f"--{kk.replace('_', '-')} {vv}")
+    return " ".join(["s2r train --run-dir", cfg["run_dir"], *flags])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, help="a finished default-recipe run (else one is trained)")
     ap.add_argument("--episodes", type=int, default=300)
     ap.add_argument("--results", type=Path, help="the run's bench_learning result JSON, kept in the provenance")
+    ap.add_argument("--note", default=None, help="how the run was made, where its command does not say it all")
     args = ap.parse_args()
     run = args.run or ROOT / "runs" / "pretrained"
-    train_cmd = f"s2r train --run-dir {run}"
     if args.run is None and not (run / "summary.json").exists():
         s2r("train", "--run-dir", str(run), *(["--resume"] if (run / "config.json").exists() else []))
     tmp = ROOT / "runs" / "pretrained_export"
@@ -51,8 +66,10 @@ def main() -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip()
     cfg = json.loads((run / "config.json").read_text())
+    train_cmd = train_command(cfg)
     write_json(tmp / "bundle" / "provenance.json", dict(
         made_by="scripts/make_pretrained.py", date=time.strftime("%Y-%m-%d"), commit=commit, train_command=train_cmd,
+        note=args.note,
         train_commit=cfg.get("commit"), run_summary=json.loads((run / "summary.json").read_text()),
         test=dict(seeds=[ev["seed"], ev["seed"] + ev["episodes"] - 1], success_rate=ev["success_rate"],
                   success_ci95=ev["success_ci95"], successes=int(sum(ev["successes"])), episodes=ev["episodes"]),

@@ -40,9 +40,14 @@ def compute_gae(rewards, values, dones, next_value, next_done, gamma: float, lam
     return advantages, advantages + values
 
 
-def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip: float, mask: torch.Tensor | None = None):
-    """PPO's clipped objective as a loss: mean of max(-A r, -A clip(r, 1 - e, 1 + e)) over the masked samples."""
+def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip: float, mask: torch.Tensor | None = None,
+                      dual_clip: float | None = 3.0):
+    """PPO's clipped objective as a loss: mean of max(-A r, -A clip(r, 1 - e, 1 + e)) over the masked samples,
+    and for A < 0 at most -dual_clip A (dual-clip PPO, Ye et al. 2020): with a narrow Gaussian the BC term moves
+    the mean many stds within one update, and an unbounded -A r there sent one run's gradients to NaN."""
     loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+    if dual_clip is not None:
+        loss = torch.where(adv < 0, torch.min(loss, -dual_clip * adv), loss)
     if mask is None:
         return loss.mean()
     return (loss * mask).sum() / mask.sum().clamp(min=1)
@@ -158,7 +163,7 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
     feat = agent.features(image_input(mb))
     dist = agent.dist(feat, mb["state"])
     logratio = dist.log_prob(mb["actions"]).sum(1) - mb["logprobs"]
-    ratio = logratio.exp()
+    ratio = logratio.clamp(max=20.0).exp()  # finite: a capped branch's zero gradient times inf would be NaN
     learner = mb["learner"].float()
     with torch.no_grad():
         approx_kl = (((ratio - 1) - logratio) * learner).sum() / learner.sum().clamp(min=1)
