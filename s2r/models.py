@@ -180,7 +180,7 @@ class ActorCritic(nn.Module):
 
     def __init__(self, state_dim: int, action_dim: int, priv_dim: int, image_size: int = 64, channels: int = 3,
                  hidden: int = 256, asymmetric_critic: bool = True, context_head: bool = False,
-                 log_std_init: float = -2.3, heading_index: int = -1, pool: str = "keypoints"):
+                 log_std_init: float = -3.5, heading_index: int = -1, pool: str = "keypoints"):
         super().__init__()
         self.preprocess = Preprocess(image_size, channels)
         self.encoder = Encoder(channels, pool=pool)
@@ -234,8 +234,9 @@ class ModelConfig:
     heading_frame: bool = True
     """the actor's position action (and the auxiliary target) in the tcp's heading frame, turned into the root
     frame from the proprioception's tcp quaternion (the camera turns with the gripper's yaw)"""
-    log_std_init: float = -2.3
-    """exploration noise (std 0.1 of the normalized action, 1.5 cm per waypoint): precise grasps need little"""
+    log_std_init: float = -3.5
+    """exploration noise, std 0.03 of the normalized action (4.5 mm a waypoint): the cloned policy's sampled
+    rollouts succeeded 31% at std 0.1 and 63% at 0.05, against 86% with its mean action"""
 
 
 def build_agent(model: ModelConfig, image_size: int, use_depth: bool) -> ActorCritic:

@@ -27,12 +27,15 @@ class TrainConfig:
     seed: int = 0
     init_from: Optional[Path] = None
     """start from this checkpoint's weights instead of behaviour cloning (demos are still collected for the BC term)"""
-    total_steps: int = 100_000
-    """environment decisions of PPO fine-tuning (all workers together; demos not counted)"""
+    total_steps: int = 25_600
+    """environment decisions of PPO fine-tuning (all workers together; demos not counted): the recipe's budget is
+    fixed in demos, BC epochs and decisions, so a slower machine takes longer instead of training less (200
+    updates of 128; ~21 min here, ~53 min with the demos and cloning)"""
     num_envs: int = 2
     """CPU worker processes"""
-    time_limit_min: float = 55.0
-    """stop PPO after this many wall-clock minutes since the start, demos and BC included (0: no limit)"""
+    time_limit_min: float = 60.0
+    """a cap, not the budget: stop PPO after this many wall-clock minutes since the start, demos and BC included,
+    and say how much of the budget it cut (0: no limit)"""
 
     env: EnvFlags = field(default_factory=EnvConfig)
     """the env of demos, training and evaluation (its defaults are the recipe's)"""
@@ -74,13 +77,15 @@ class TrainConfig:
     """the evaluated, checkpointed and exported policy is an exponential moving average of the trained weights, this
     much per update (0: the trained weights themselves)"""
     gamma: float = 0.9
-    gae_lambda: float = 0.95
+    gae_lambda: float = 0.8
+    """12-decision episodes: the critic's targets lean on its own values after a few steps, not on the return's
+    Bernoulli outcome (a critic pooled 0.52 of the variance of lambda-0.95 returns and 0.63 of lambda-0.8 ones)"""
     update_epochs: int = 4
     num_minibatches: int = 2
     norm_adv: bool = True
-    pg_coef: float = 0.1
+    pg_coef: float = 0.05
     """weight of PPO's clipped surrogate beside the BC term (bc_coef). With the small exploration noise a precise
-    grasp needs (std 0.1), the surrogate's gradient is ~1/std times the BC term's, so at weight 1 its noise
+    grasp needs (std 0.03), the surrogate's gradient is ~1/std times the BC term's, so at weight 1 its noise
     drowns the cloned policy (docs/decisions.md)"""
     pg_gate: float = 0.5
     """the surrogate counts (weight pg_coef) only while the critic's explained variance over the last
