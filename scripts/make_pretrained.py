@@ -33,7 +33,8 @@ def s2r(*args: str) -> None:
 
 
 def train_command(cfg: dict) -> str:
-    """The `s2r train` command that made a run, from its config.json: the flags that differ from the defaults."""
+    """The `s2r train` command that makes a run's config at this commit: its config.json's flags that differ from
+    today's defaults (a run made before a default changed lists that flag too)."""
     from s2r.config import to_dict
     from s2r.train.config import TrainConfig
 
