@@ -72,7 +72,7 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     pre = PRETRAINED if (PRETRAINED / "policy.json").exists() else None
     replayed = pre or out / "bundle"  # a trained encoder's gap numbers mean something; a demo-scale one's do not
     if pre is not None:
-        steps.append(("the pretrained bundle (the default recipe's policy): held-out seeds, the first 3 filmed",
+        steps.append(("the pretrained bundle (provenance.json says how it was made): held-out seeds, the first 3 filmed",
                       ["eval", "--policy", str(pre), "--episodes", str(n["pretrained_eval"]), "--out",
                        str(out / "pretrained_eval.json"), "--video", str(out / "video_pretrained"),
                        "--video-episodes", "3"]))
