@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "mcap"
 PRETRAINED = ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"
-"""the default recipe's policy (scripts/make_pretrained.py; its provenance.json says how it was made)"""
+"""a trained policy (scripts/make_pretrained.py; its provenance.json says how it was made)"""
 
 # (demo scale, smoke-test scale) of each step
 SCALE = {
@@ -49,7 +49,7 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     out.mkdir(parents=True)
     start = time.time()
     print("s2r demo: the pipeline end to end at a small scale. This is a DEMO run: its short training shows the "
-          "machinery, not the recipe's success rate; the pretrained bundle (the default recipe's policy) shows "
+          "machinery, not the recipe's success rate; the pretrained bundle (a policy trained for longer) shows "
           "that.", flush=True)
     steps = [
         ("randomization previews (profile full)", ["preview", "--out", str(out / "preview"), "--num", str(n["preview"]),
