@@ -4,8 +4,8 @@ evaluated on 300 test seeds, with its provenance and the README's GIF of a grasp
     python scripts/make_pretrained.py                         # trains: s2r train --run-dir runs/pretrained
     python scripts/make_pretrained.py --run runs/learning/x   # or takes a finished run (its flags are recorded)
 
-Writes the bundle (policy.pt, policy.json, sim_reference.npz, provenance.json: commit, command, the run's
-summary and the held-out figures) and docs/img/grasp.gif (the first filmed episode that succeeds).
+Writes the bundle (policy.pt, policy.json, sim_reference.npz, provenance.json: commit, the command relative to
+this commit's defaults, the run's whole config.json and summary, and the held-out figures) and docs/img/grasp.gif (the first filmed episode that succeeds).
 """
 
 from __future__ import annotations
@@ -70,8 +70,7 @@ def main() -> None:
     train_cmd = train_command(cfg)
     write_json(tmp / "bundle" / "provenance.json", dict(
         made_by="scripts/make_pretrained.py", date=time.strftime("%Y-%m-%d"), commit=commit, train_command=train_cmd,
-        note=args.note,
-        train_commit=cfg.get("commit"), run_summary=json.loads((run / "summary.json").read_text()),
+        note=args.note, train_config=cfg, run_summary=json.loads((run / "summary.json").read_text()),
         test=dict(seeds=[ev["seed"], ev["seed"] + ev["episodes"] - 1], success_rate=ev["success_rate"],
                   success_ci95=ev["success_ci95"], successes=int(sum(ev["successes"])), episodes=ev["episodes"]),
         learning_benchmark=json.loads(args.results.read_text()) if args.results else None))

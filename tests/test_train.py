@@ -36,7 +36,7 @@ def test_clipped_objective_against_hand_computed_values():
     assert clipped_surrogate(ratio, adv, 0.2, torch.tensor([1.0, 1.0, 0.0])).item() == pytest.approx(0.25)
     # dual clip: a negative advantage's loss stops at -3 A however far the ratio ran, and its gradient there is 0
     r = torch.tensor([1e6, 2.0], requires_grad=True)
-    loss = clipped_surrogate(r, torch.tensor([-1.0, -1.0]), 0.2)
+    loss = clipped_surrogate(r, torch.tensor([-1.0, -1.0]), 0.2, dual_clip=3.0)
     assert loss.item() == pytest.approx((3.0 + 2.0) / 2)
     loss.backward()
     assert r.grad.tolist() == [0.0, 0.5]

@@ -111,6 +111,10 @@ class TrainConfig:
     (PPO's exploration noise) or mean (the deterministic action evaluation uses, so the expert labels the states
     the policy itself reaches)"""
     clip_coef: float = 0.2
+    dual_clip: Optional[float] = 3.0
+    """for a negative advantage the surrogate's loss stops at -dual_clip A (dual-clip PPO, Ye et al. 2020): with a
+    narrow Gaussian the BC term moves the mean many stds within one update, and an unbounded -A r there sent one
+    run's gradients to NaN (None: CleanRL's plain clip)"""
     clip_vloss: bool = False
     """clip each value update to clip_coef around the rollout's values (CleanRL's default). Off: the returns here
     span 0-1.4 (success pays 1), so a clip of 0.2 per update holds a critic 5-7 updates behind a change of policy

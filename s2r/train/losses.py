@@ -41,10 +41,9 @@ def compute_gae(rewards, values, dones, next_value, next_done, gamma: float, lam
 
 
 def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip: float, mask: torch.Tensor | None = None,
-                      dual_clip: float | None = 3.0):
+                      dual_clip: float | None = None):
     """PPO's clipped objective as a loss: mean of max(-A r, -A clip(r, 1 - e, 1 + e)) over the masked samples,
-    and for A < 0 at most -dual_clip A (dual-clip PPO, Ye et al. 2020): with a narrow Gaussian the BC term moves
-    the mean many stds within one update, and an unbounded -A r there sent one run's gradients to NaN."""
+    and, with ``dual_clip``, for A < 0 at most -dual_clip A (dual-clip PPO, Ye et al. 2020)."""
     loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
     if dual_clip is not None:
         loss = torch.where(adv < 0, torch.min(loss, -dual_clip * adv), loss)
@@ -172,7 +171,7 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
     if cfg.norm_adv:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     # skipped while gated off: 0 x an overflowed ratio would put NaN into every gradient
-    pg_loss = clipped_surrogate(ratio, adv, cfg.clip_coef, learner) if w.pg else torch.zeros(())
+    pg_loss = clipped_surrogate(ratio, adv, cfg.clip_coef, learner, cfg.dual_clip) if w.pg else torch.zeros(())
     v_loss = value_loss(agent.value(feat, mb["state"], mb["priv"]), mb["values"], mb["returns"],
                         cfg.clip_coef if cfg.clip_vloss else None)
     ent = dist.entropy().sum(1).mean()
