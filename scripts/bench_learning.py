@@ -12,7 +12,10 @@ result is written as it ends to results/learning_<tag>_<arm>_s<seed>.json (comma
 that ends mid-benchmark loses only the arm in flight, and the next run continues it. Prints the decisions and
 updates each phase got, the share of fine-tuning updates with PPO's surrogate on and the critic's explained
 variance; with every arm done, each seed's recipe-minus-ablation difference. Plots docs/learning_curve.png.
-Arms differ only in the flags listed in ARMS; anything after `--` goes to every arm's `s2r train`.
+Arms differ only in the flags listed in ARMS; anything after `--` goes to every arm's `s2r train`. The ablation
+starts from the recipe arm's own demonstrations and cloned policy of the same seed (demos.npz linked, --init-from
+its checkpoints/bc.pt) when they exist: the arms then differ in fine-tuning alone, and the pair costs one warm start
+instead of two (--own-warm-start to collect and clone again).
 """
 
 from __future__ import annotations
@@ -108,13 +111,26 @@ def evaluate(run_dir: Path, episodes: int) -> dict:
                 ci95=list(wilson_interval(k, len(rep["successes"]))), seeds=[rep["seed"], rep["seed"] + episodes - 1])
 
 
+def shared_warm_start(args, arm: str, seed: int, run_dir: Path) -> list[str]:
+    """For the ablation: link the recipe arm's demos.npz into run_dir and return --init-from its bc.pt (or [])."""
+    recipe = args.runs / f"{args.tag}_recipe_s{seed}"
+    bc, demos = recipe / "checkpoints" / "bc.pt", recipe / "demos.npz"
+    if arm == "recipe" or args.own_warm_start or "--init-from" in args.train_args or not (bc.exists() and
+                                                                                          demos.exists()):
+        return []
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not (run_dir / "demos.npz").exists():
+        (run_dir / "demos.npz").symlink_to(demos.resolve())
+    return ["--init-from", str(bc)]
+
+
 def run_arm(args, arm: str, seed: int) -> dict:
     result = ROOT / "results" / f"learning_{args.tag}_{arm}_s{seed}.json"
     if result.exists():
         return json.loads(result.read_text())
     run_dir = args.runs / f"{args.tag}_{arm}_s{seed}"
     t0 = time.time()
-    cmd = train(run_dir, seed, ARMS[arm] + args.train_args)
+    cmd = train(run_dir, seed, ARMS[arm] + shared_warm_start(args, arm, seed, run_dir) + args.train_args)
     res = dict(arm=arm, seed=seed, command=" ".join(cmd), commit=git_commit(), date=time.strftime("%Y-%m-%d"),
                machine=f"{_cpus()} CPU cores", test=evaluate(run_dir, args.episodes), phases=phases(run_dir),
                bench_wall_min=(time.time() - t0) / 60)
@@ -167,6 +183,8 @@ def main() -> None:
     ap.add_argument("--tag", default="default", help="names the runs and result files (a protocol, e.g. short)")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "learning")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
+    ap.add_argument("--own-warm-start", action="store_true",
+                    help="the ablation collects its own demos and clones again instead of sharing the recipe arm's")
     args = ap.parse_args(argv)
     args.train_args = extra
     arms = args.arm or (list(ARMS) if args.compare else ["recipe"])
