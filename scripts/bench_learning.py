@@ -124,17 +124,41 @@ def shared_warm_start(args, arm: str, seed: int, run_dir: Path) -> list[str]:
     return ["--init-from", str(bc)]
 
 
+def repeat_check(run_dir: Path, n: int) -> dict:
+    """Seed k alone (its own `s2r eval`, one worker) against seed k inside the 300-episode, 2-worker evaluation:
+    the first n//2 failed test seeds (the ones a scene leak would flip) and as many successes."""
+    rep = json.loads((run_dir / "eval_test.json").read_text())
+    ok, lengths = rep["successes"], rep["lengths"]
+    fails = [k for k, s in enumerate(ok) if not s][:n // 2]
+    picks = sorted(fails + [k for k, s in enumerate(ok) if s][:n - len(fails)])
+    same = []
+    for k in picks:
+        out = run_dir / f"eval_alone_{rep['seed'] + k}.json"
+        if not out.exists():
+            subprocess.run([sys.executable, "-m", "s2r", "eval", "--checkpoint", str(run_dir / "checkpoints" /
+                            "latest.pt"), "--episodes", "1", "--num-envs", "1", "--seed", str(rep["seed"] + k), "--out",
+                            str(out)], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+        alone = json.loads(out.read_text())
+        same.append(alone["successes"] == [ok[k]] and alone["lengths"] == [lengths[k]])
+    return dict(seeds=[rep["seed"] + k for k in picks], failed_inside=len(fails), same_outcome=sum(same),
+                checked=len(picks))
+
+
 def run_arm(args, arm: str, seed: int) -> dict:
     result = ROOT / "results" / f"learning_{args.tag}_{arm}_s{seed}.json"
-    if result.exists():
-        return json.loads(result.read_text())
     run_dir = args.runs / f"{args.tag}_{arm}_s{seed}"
-    t0 = time.time()
-    cmd = train(run_dir, seed, ARMS[arm] + shared_warm_start(args, arm, seed, run_dir) + args.train_args)
-    res = dict(arm=arm, seed=seed, command=" ".join(cmd), commit=git_commit(), date=time.strftime("%Y-%m-%d"),
-               machine=f"{_cpus()} CPU cores", test=evaluate(run_dir, args.episodes), phases=phases(run_dir),
-               bench_wall_min=(time.time() - t0) / 60)
-    write_json(result, res)
+    if result.exists():
+        res = json.loads(result.read_text())
+    else:
+        t0 = time.time()
+        cmd = train(run_dir, seed, ARMS[arm] + shared_warm_start(args, arm, seed, run_dir) + args.train_args)
+        res = dict(arm=arm, seed=seed, command=" ".join(cmd), commit=git_commit(), date=time.strftime("%Y-%m-%d"),
+                   machine=f"{_cpus()} CPU cores", test=evaluate(run_dir, args.episodes), phases=phases(run_dir),
+                   bench_wall_min=(time.time() - t0) / 60)
+        write_json(result, res)
+    if args.repeat_check and arm == "recipe" and "repeat_check" not in res and (run_dir / "eval_test.json").exists():
+        res["repeat_check"] = repeat_check(run_dir, args.repeat_check)
+        write_json(result, res)
     return res
 
 
@@ -183,6 +207,8 @@ def main() -> None:
     ap.add_argument("--tag", default="default", help="names the runs and result files (a protocol, e.g. short)")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "learning")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curve.png")
+    ap.add_argument("--repeat-check", type=int, default=10, metavar="N",
+                    help="replay N of the recipe arm's test seeds each alone (half of them failures; 0: skip)")
     ap.add_argument("--own-warm-start", action="store_true",
                     help="the ablation collects its own demos and clones again instead of sharing the recipe arm's")
     args = ap.parse_args(argv)
@@ -198,6 +224,10 @@ def main() -> None:
               f"({f['fine_tuning']['decisions']} decisions), surrogate on in {_pct(f['fine_tuning']['surrogate_share'])}"
               f" of them, critic EV {_num(f['fine_tuning']['explained_variance_mean'])} (held-out "
               f"{_num(f['fine_tuning']['eval_explained_variance_mean'])}); {f['wall_time_min']:.1f} min")
+        if "repeat_check" in r:
+            c = r["repeat_check"]
+            print(f"  seed alone vs inside the 300: {c['same_outcome']}/{c['checked']} the same outcome and length "
+                  f"({c['failed_inside']} of them failed inside)")
     by = {(r["arm"], r["seed"]): r["test"]["success_rate"] for r in results}
     for seed in args.seeds:
         if ("recipe", seed) in by and ("dagger_only", seed) in by:
