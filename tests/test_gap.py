@@ -47,3 +47,21 @@ def test_action_gap_is_in_sim_standard_deviations_with_a_floor():
     g = action_gap(real, sim, ["dx", "gripper"])["w1_over_sim_std"]
     assert g["dx"] == pytest.approx(1.0, abs=0.05)  # a shift of one sim std
     assert g["gripper"] == pytest.approx(0.1 / ACTION_STD_FLOOR, rel=1e-6)  # 2, not 10^5
+
+
+def test_open_loop_agreement_counts_misses_by_hand():
+    from s2r.gap.metrics import open_loop_agreement
+
+    scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
+    logged = np.zeros((4, 7))
+    logged[:, -1] = [1, 1, -1, -1]
+    policy = logged.copy()
+    policy[1, :3] = [0.006, 0.008, 0.0]  # 1 cm off: not a miss (the tolerance is strict)
+    policy[2, 0] = 0.03  # 3 cm off: a miss
+    policy[3, -1] = 1.0  # opens where the log closes: a miss
+    ole = open_loop_agreement(policy, logged, scale)
+    assert ole["position_error_m"] == pytest.approx((0.01 + 0.03) / 4)
+    assert ole["gripper_disagreement"] == pytest.approx(0.25)
+    assert ole["miss_fraction"] == pytest.approx(0.5)
+    # the per-dimension error is in normalized units: dx's errors 0.006 and 0.03 over 0.15, gripper's 2 over 1
+    assert ole["per_dim"][0] == pytest.approx((0.04 + 0.2) / 4) and ole["per_dim"][-1] == pytest.approx(0.5)

@@ -356,10 +356,13 @@ class Replayer:
         near = np.abs(keys[idx] - times) <= 50_000_000
         if not near.any():
             return dict(note=f"{len(logged)} logged actions, none within 50 ms of a frame")
+        from s2r.gap.metrics import MISS_TOLERANCE_M, open_loop_agreement
+
         L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
-        err = np.abs(A[near] / self.scale - L / self.scale).mean(0)
-        return dict(per_dim=dict(zip(names, err.tolist())), mean=float(err.mean()), frames=int(near.sum()),
-                    note="|policy - logged action| / action scale (normalized units: the range is 2)")
+        ole = open_loop_agreement(A[near], L, self.scale)
+        return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
+                "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
+                        f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure

@@ -21,7 +21,8 @@ import numpy as np
 
 from .validation import mmrv, pearson, spearman
 
-METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error")
+METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
+           "gripper_disagreement", "miss_fraction")
 
 
 def gap_values(gap: dict) -> dict:
@@ -29,7 +30,8 @@ def gap_values(gap: dict) -> dict:
     ood, ole = gap.get("ood") or {}, gap.get("open_loop_error") or {}
     return dict(frechet=gap.get("frechet"), kid=gap.get("kid"), ood=ood.get("mean"),
                 ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
-                open_loop_error=ole.get("mean"))
+                open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
+                gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"))
 
 
 def predicted_success(calibration: dict | None, gap: dict) -> dict:

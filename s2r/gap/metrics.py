@@ -8,6 +8,10 @@
 - Colour: per-channel mean / std and histogram distance (1 - intersection) against simulated frames.
 - Actions: per-dimension 1-D Wasserstein distance between real-frame and sim-frame actions, in units of the
   sim actions' standard deviation.
+- Open loop, where the log holds the actions a person (or the expert) sent with each frame: the policy's action
+  against the logged one on the same frame, as a mean error, a tcp position error in metres, the share of frames
+  whose open/close decision differs, and the share of *misses* (position off by more than ``MISS_TOLERANCE_M`` or
+  the gripper decision wrong): a closed-loop grasp fails on one bad decision near the dice, not on the mean.
 """
 
 from __future__ import annotations
@@ -95,6 +99,23 @@ def action_gap(real: np.ndarray, sim: np.ndarray, names: Optional[list[str]] = N
     names = names or [f"a{i}" for i in range(sim.shape[1])]
     return dict(w1_over_sim_std=dict(zip(names, [float(v) for v in w])), mean_w1_over_sim_std=float(np.nanmean(w)),
                 real_mean=real.mean(0).tolist(), sim_mean=sim.mean(0).tolist())
+
+
+# a miss: the tcp target off by more than the dice's half-edge (the default dice is 2 cm), where fingers closing
+# on it start to graze a face instead of straddling it
+MISS_TOLERANCE_M = 0.01
+
+
+def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarray,
+                        tolerance_m: float = MISS_TOLERANCE_M) -> dict:
+    """Policy vs logged actions on the same frames, both in physical units (m, rad, gripper command) with the
+    contract's action layout (ee.dx..drz, gripper): per-dimension mean error over the action scale, the tcp
+    position error (m), the gripper decisions' disagreement and the miss fraction."""
+    err = np.abs(policy / scale - logged / scale).mean(0)
+    pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
+    grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
+    return dict(per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
+                gripper_disagreement=float(grip.mean()), miss_fraction=float(((pos > tolerance_m) | grip).mean()))
 
 
 def feature_gap(real: np.ndarray, ref: dict) -> dict:
