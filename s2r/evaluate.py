@@ -87,8 +87,6 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on
     for first in range(0, episodes, n):
         k = min(n, episodes - first)
         obs, _ = envs.reset(seed=[seed + first + i for i in range(n)])
-        if on_reel is not None:
-            envs.call("take_film")  # the reels of the last round's auto-resets: not evaluated episodes
         ret, length, running = np.zeros(n), np.zeros(n, int), np.arange(n) < k
         ok = np.zeros(n, bool)
         while running.any():

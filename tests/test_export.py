@@ -97,7 +97,8 @@ def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_e
             ("bundle", "--policy", bundle, first, n, 2),
             ("alone", "--checkpoint", bundle.parent / "ckpt.pt", first + k, 1, 1)):
         out = tmp_path / f"{name}.json"
-        film = ["--video", str(tmp_path / "video")] if name == "alone" else []  # filming must not change it
+        # filming must not change an episode: the bundle's 2-worker run and the alone run are filmed
+        film = ["--video", str(tmp_path / f"video_{name}")] if name != "checkpoint" else []
         r = run_cli("eval", flag, str(path), "--episodes", str(episodes), "--seed", str(seed), "--num-envs",
                     str(workers), "--out", str(out), *film)
         assert r.returncode == 0, r.stderr[-3000:]
@@ -112,15 +113,21 @@ def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_e
     assert alone["returns"][0] == pytest.approx(a["returns"][k], rel=1e-4)
     others = [r for i, r in enumerate(a["returns"]) if i != k]
     assert max(abs(r - a["returns"][k]) for r in others) > 1e-2  # episodes differ: the check means something
-    # the video: 10 frames per simulated second, rendered inside the waypoints (1 + 5 per 0.5 s decision)
+    # the videos: 10 frames per simulated second, rendered inside the waypoints (1 + 5 per 0.5 s decision); in
+    # the 2-worker run too, where one worker's next episode starts (unfilmed) while the other's goes on
     import cv2
 
-    cap = cv2.VideoCapture(str(tmp_path / "video" / f"episode_{first + k}.mp4"))
-    frames = []
-    while (got := cap.read())[0]:
-        frames.append(got[1])
+    def frames_of(path):
+        cap, frames = cv2.VideoCapture(str(path)), []
+        while (got := cap.read())[0]:
+            frames.append(got[1])
+        assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)
+        return frames
+
+    frames = frames_of(tmp_path / "video_alone" / f"episode_{first + k}.mp4")
     assert len(frames) == 1 + 5 * alone["lengths"][0] and frames[0].shape == (256, 512, 3)
-    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)
+    assert [len(frames_of(tmp_path / "video_bundle" / f"episode_{first + i}.mp4")) for i in range(n)] == \
+        [1 + 5 * length for length in b["lengths"]]
 
 
 def test_seed_ranges_do_not_overlap_and_each_default_lies_in_its_own():

@@ -62,38 +62,48 @@ class TrainObs(gym.Wrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
-        if self._film is not None:  # a new episode's reel, opened by its first frame
-            u = self.env.unwrapped
-            u.film_frames = []
-            u.film_frame()
-            self._film.append(dict(frames=self._tagged(0, None), success=None, decisions=0))
+        if self._film is not None:
+            self._open_reel(seed is not None)
         return self._obs(obs, info), self._info(info)
 
     def step(self, action):
         obs, reward, term, trunc, info = self.env.step(np.asarray(action, np.float32)[None])
         out = (self._obs(obs, info), float(reward[0]), bool(term[0]), bool(trunc[0]), self._info(info))
-        if self._film is not None and self._film:
+        if self._reel_open:
             reel = self._film[-1]
             reel["decisions"] += 1
             reel["frames"] += self._tagged(reel["decisions"], np.asarray(action, np.float32))
             if out[2] or out[3]:
                 reel["success"] = out[4].get("success", False)
+                self._reel_open = False
         return out
 
     # filming (s2r eval --video), through AsyncVectorEnv.call()
-    _film = None
+    _film, _fps, _reel_open = None, 0.0, False
 
     def film(self, fps: float) -> bool:
         """Start (fps > 0) or stop collecting reels: per episode, frames tagged (decision, action)."""
         self.env.unwrapped.film(fps)
-        self._film = [] if fps else None
+        self._film, self._fps, self._reel_open = ([] if fps else None), fps, False
         return True
 
+    def _open_reel(self, seeded: bool) -> None:
+        """A seeded reset starts an evaluated episode's reel with its first frame. The vector env's seedless
+        auto-reset starts an episode no evaluation counts (this worker waits for the others' episodes to end):
+        rendering its frames would cost as much as filming the real ones, so none are."""
+        u = self.env.unwrapped
+        u.film(self._fps if seeded else 0)
+        u.film_frames, self._reel_open = [], seeded
+        if seeded:
+            u.film_frame()
+            self._film.append(dict(frames=self._tagged(0, None), success=None, decisions=0))
+
     def take_film(self) -> list:
-        """The reels of the episodes ended since the last call (the one in progress stays)."""
+        """The reels of the episodes ended since the last call (one in progress stays)."""
         if self._film is None:
             return []
-        done, self._film = self._film[:-1], self._film[-1:]
+        cut = len(self._film) - (1 if self._reel_open else 0)
+        done, self._film = self._film[:cut], self._film[cut:]
         return done
 
     def _tagged(self, decision: int, action) -> list:
