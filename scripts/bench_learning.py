@@ -182,9 +182,11 @@ def plot(results: list[dict], runs: Path, tag: str, out: Path) -> None:
         if not (d / "metrics.csv").exists():
             continue
         rows = [x for x in csv.DictReader(open(d / "metrics.csv")) if x["eval_success_rate"] != ""]
-        line, = ax.plot([float(x["wall_time"]) / 60 for x in rows], [float(x["eval_success_rate"]) for x in rows],
-                        "o-", ms=3, label=f"{r['arm']} seed {r['seed']} (selection seeds)")
-        ax.plot([r["phases"]["wall_time_min"]], [r["test"]["success_rate"]], "*", ms=12, color=line.get_color(),
+        shift = _warm_start_shift(r, runs, tag, rows)  # a shared warm start: its curve starts where BC ended
+        line, = ax.plot([float(x["wall_time"]) / 60 + shift for x in rows],
+                        [float(x["eval_success_rate"]) for x in rows], "o-", ms=3,
+                        label=f"{r['arm']} seed {r['seed']} (selection seeds)" + (" from its bc.pt" if shift else ""))
+        ax.plot([r["phases"]["wall_time_min"] + shift], [r["test"]["success_rate"]], "*", ms=12, color=line.get_color(),
                 label=f"  final, {r['test']['episodes']} test seeds: {r['test']['success_rate']:.1%}")
     ax.axhline(0.92, color="grey", ls="--", lw=1, label="target 92%")
     ax.set_xlabel("wall-clock minutes (demos + BC + PPO, 2 CPU cores)")
@@ -193,6 +195,15 @@ def plot(results: list[dict], runs: Path, tag: str, out: Path) -> None:
     ax.set_title("GraspDice-v1 from the wrist camera: s2r train")
     ax.legend(fontsize=7, loc="lower right")
     savefig(fig, out)
+
+
+def _warm_start_shift(r: dict, runs: Path, tag: str, rows: list[dict]) -> float:
+    """Minutes to add to an arm that started from the recipe arm's bc.pt: the recipe's time at its BC evaluation."""
+    recipe = runs / f"{tag}_recipe_s{r['seed']}" / "metrics.csv"
+    if "--init-from" not in r.get("command", "") or r["arm"] == "recipe" or not recipe.exists() or not rows:
+        return 0.0
+    first = next(csv.DictReader(open(recipe)))
+    return (float(first["wall_time"]) - float(rows[0]["wall_time"])) / 60
 
 
 def main() -> None:
