@@ -91,7 +91,7 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on
         ok = np.zeros(n, bool)
         while running.any():
             o = to_torch(obs)
-            obs, r, term, trunc, info = envs.step(policy(o))
+            obs, r, term, trunc, info = envs.step(one_by_one(policy, o, n))
             if on_step is not None:
                 on_step(o, r, term, trunc, info, running.copy())
             ret += r * running
@@ -202,6 +202,15 @@ class _Filming:
         self.pool.shutdown(wait=True)
         for f in self.pending:
             f.result()
+
+
+def one_by_one(policy, o: dict, n: int) -> np.ndarray:
+    """The policy on each worker's observation alone: a batch of 2 rounds differently from a batch of 1 (~6e-7
+    on a trained policy's actions), which contact amplifies into another outcome now and then, so an episode's
+    actions must not depend on which episodes share its batch (seed k alone = seed k among 300, any worker count)."""
+    if n == 1:
+        return policy(o)
+    return np.concatenate([policy({k: v[i:i + 1] for k, v in o.items()}) for i in range(n)])
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
