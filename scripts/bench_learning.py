@@ -11,7 +11,9 @@ same test seeds for every arm (s2r.config.SEEDS.test: neither trained on nor use
 result is written as it ends to results/learning_<tag>_<arm>_s<seed>.json (command, commit, figures), so a session
 that ends mid-benchmark loses only the arm in flight, and the next run continues it. Prints the decisions and
 updates each phase got, the share of fine-tuning updates with PPO's surrogate on and the critic's explained
-variance; with every arm done, each seed's recipe-minus-ablation difference. Plots docs/learning_curve.png.
+variance; with every arm done, each seed's recipe-minus-ablation difference; and (--repeat-check N, 10 by default)
+whether N of the recipe arm's test seeds, each replayed alone, end as they did among the 300. Plots
+docs/learning_curve.png.
 Arms differ only in the flags listed in ARMS; anything after `--` goes to every arm's `s2r train`. The ablation
 starts from the recipe arm's own demonstrations and cloned policy of the same seed (demos.npz linked, --init-from
 its checkpoints/bc.pt) when they exist: the arms then differ in fine-tuning alone, and the pair costs one warm start
