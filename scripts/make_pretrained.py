@@ -5,7 +5,8 @@ evaluated on 300 test seeds, with its provenance and the README's GIF of a grasp
     python scripts/make_pretrained.py --run runs/learning/x   # or takes a finished run (its flags are recorded)
 
 Writes the bundle (policy.pt, policy.json, sim_reference.npz, provenance.json: commit, the command relative to
-this commit's defaults, the run's whole config.json and summary, and the held-out figures) and docs/img/grasp.gif (the first filmed episode that succeeds).
+this commit's defaults, the run's whole config.json and summary, and the held-out figures) and docs/img/grasp.gif
+(the first filmed episode that succeeds).
 """
 
 from __future__ import annotations

@@ -109,6 +109,7 @@ def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_e
     assert np.allclose(a["returns"], b["returns"], atol=1e-4)
     # the same episode: same scene and start, same outcome; the return to the simulator's float noise (the
     # policy sees each worker's observation alone, so no batch rounding), where another dice differs at 1e-2
+    assert alone["successes"] == [a["successes"][k]] and alone["lengths"] == [a["lengths"][k]]
     assert alone["returns"][0] == pytest.approx(a["returns"][k], rel=1e-4)
     others = [r for i, r in enumerate(a["returns"]) if i != k]
     assert max(abs(r - a["returns"][k]) for r in others) > 1e-2  # episodes differ: the check means something

@@ -75,16 +75,20 @@ class TrainObs(gym.Wrapper):
             reel["frames"] += self._tagged(reel["decisions"], np.asarray(action, np.float32))
             if out[2] or out[3]:
                 reel["success"] = out[4].get("success", False)
-                self._reel_open = False
         return out
 
     # filming (s2r eval --video), through AsyncVectorEnv.call()
-    _film, _fps, _reel_open = None, 0.0, False
+    _film, _fps = None, 0.0
+
+    @property
+    def _reel_open(self) -> bool:
+        """An evaluated episode is being filmed: its reel has no outcome yet."""
+        return bool(self._film) and self._film[-1]["success"] is None
 
     def film(self, fps: float) -> bool:
         """Start (fps > 0) or stop collecting reels: per episode, frames tagged (decision, action)."""
         self.env.unwrapped.film(fps)
-        self._film, self._fps, self._reel_open = ([] if fps else None), fps, False
+        self._film, self._fps = ([] if fps else None), fps
         return True
 
     def _open_reel(self, seeded: bool) -> None:
@@ -93,7 +97,7 @@ class TrainObs(gym.Wrapper):
         rendering its frames would cost as much as filming the real ones, so none are."""
         u = self.env.unwrapped
         u.film(self._fps if seeded else 0)
-        u.film_frames, self._reel_open = [], seeded
+        u.film_frames = []
         if seeded:
             u.film_frame()
             self._film.append(dict(frames=self._tagged(0, None), success=None, decisions=0))
