@@ -8,18 +8,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+BAND_LINES = 3  # seed and decision, the action, the outcome
+
 
 def compose(wrist: np.ndarray, third: np.ndarray, lines: list[str], colour=(255, 255, 255)) -> np.ndarray:
     """One video frame: the wrist view scaled (nearest: its pixels stay visible) to the third-person view's
-    height, side by side, with ``lines`` of text over a dark band at the bottom."""
+    height, side by side, over a dark band of ``BAND_LINES`` text lines (below the views: the dice is near the
+    bottom of the third-person view, and every frame of a video has one size)."""
     h = third.shape[0]
     w = cv2.resize(wrist, (h * wrist.shape[1] // wrist.shape[0], h), interpolation=cv2.INTER_NEAREST)
-    frame = np.concatenate([w, third[..., :3]], axis=1).copy()
-    band = 14 * len(lines) + 6
-    frame[-band:] = (frame[-band:] * 0.35).astype(np.uint8)
-    for k, text in enumerate(lines):
-        cv2.putText(frame, text, (6, h - band + 16 + 14 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.42, colour, 1, cv2.LINE_AA)
-    return frame
+    views = np.concatenate([w, third[..., :3]], axis=1)
+    band = np.full((14 * BAND_LINES + 6, views.shape[1], 3), 24, np.uint8)
+    for k, text in enumerate(lines[:BAND_LINES]):
+        cv2.putText(band, text, (6, 16 + 14 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.42, colour, 1, cv2.LINE_AA)
+    return np.concatenate([views, band], axis=0)
 
 
 def reel_frames(reel: dict, seed: int, decisions: int) -> list[np.ndarray]:

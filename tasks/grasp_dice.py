@@ -171,8 +171,10 @@ class GraspDiceEnv(BaseEnv):
 
     @property
     def _default_human_render_camera_configs(self):
-        pose = sapien_utils.look_at(eye=[1.05, 0.75, 0.75], target=[0.3, 0.0, 0.15])
-        return CameraConfig("render_camera", pose, 256, 256, 0.9, 0.01, 10)
+        # framed on the spawn region and the lift, so a 2 cm dice spans ~8 px in the video
+        pose = sapien_utils.look_at(eye=[0.85, 0.40, 0.46], target=[0.48, -0.02, 0.12])
+        # 160 px: a film frame costs about half of 256 px's on lavapipe (docs/decisions.md, 2026-12-17)
+        return CameraConfig("render_camera", pose, 160, 160, 0.9, 0.01, 10)
 
     def _load_agent(self, options: dict):
         super()._load_agent(options, sapien.Pose(p=[0, 0, self.table_height]))
