@@ -173,8 +173,8 @@ class GraspDiceEnv(BaseEnv):
     def _default_human_render_camera_configs(self):
         # framed on the spawn region and the lift, so a 2 cm dice spans ~8 px in the video
         pose = sapien_utils.look_at(eye=[0.85, 0.40, 0.46], target=[0.48, -0.02, 0.12])
-        # 160 px: a film frame costs about half of 256 px's on lavapipe (docs/decisions.md, 2026-12-17)
-        return CameraConfig("render_camera", pose, 160, 160, 0.9, 0.01, 10)
+        # 128 px: lavapipe's fill is most of a filmed frame's cost (docs/decisions.md, 2026-12-17)
+        return CameraConfig("render_camera", pose, 128, 128, 0.9, 0.01, 10)
 
     def _load_agent(self, options: dict):
         super()._load_agent(options, sapien.Pose(p=[0, 0, self.table_height]))
@@ -301,14 +301,17 @@ class GraspDiceEnv(BaseEnv):
     def film(self, fps: float) -> None:
         """Collect ``fps`` frames per simulated second into ``film_frames``: the wrist camera as the policy sees it
         (its sensor model included) and the third-person render camera, rendered between the sim steps of each
-        waypoint; 0 stops."""
+        waypoint; 0 stops. A frame at the end of a waypoint, where the policy's own observation is rendered next,
+        has ``None`` for its wrist view: the caller puts that observation in (the frame the policy decided on,
+        and one wrist render fewer)."""
         self._film_every = max(1, round(self.sim_freq / fps)) if fps else 0
         self._film_count, self.film_frames = 0, []
 
-    def film_frame(self) -> None:
-        # the sensor model's noise for this frame leaves the episode's own draws untouched
-        with self.randomizer.streams_kept() if self.randomizer is not None else contextlib.nullcontext():
-            wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
+    def film_frame(self, wrist: np.ndarray | None = None) -> None:
+        if wrist is None:
+            # the sensor model's noise for this frame leaves the episode's own draws untouched
+            with self.randomizer.streams_kept() if self.randomizer is not None else contextlib.nullcontext():
+                wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
         third = self.render_rgb_array("render_camera")[0].cpu().numpy()
         self.film_frames.append((wrist, third))
 
@@ -316,7 +319,10 @@ class GraspDiceEnv(BaseEnv):
         if getattr(self, "_film_every", 0):
             self._film_count += 1
             if self._film_count % self._film_every == 0:
-                self.film_frame()
+                if self._film_count % self._sim_steps_per_control == 0:  # the observation comes next
+                    self.film_frames.append((None, self.render_rgb_array("render_camera")[0].cpu().numpy()))
+                else:
+                    self.film_frame()
 
     def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict:
         data = super()._get_obs_sensor_data(apply_texture_transforms)

@@ -125,7 +125,7 @@ def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_e
         return frames
 
     frames = frames_of(tmp_path / "video_alone" / f"episode_{first + k}.mp4")
-    assert len(frames) == 1 + 5 * alone["lengths"][0] and frames[0].shape == (160 + 48, 320, 3)
+    assert len(frames) == 1 + 5 * alone["lengths"][0] and frames[0].shape == (128 + 48, 256, 3)
     assert [len(frames_of(tmp_path / "video_bundle" / f"episode_{first + i}.mp4")) for i in range(n)] == \
         [1 + 5 * length for length in b["lengths"]]
 

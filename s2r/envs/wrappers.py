@@ -62,9 +62,10 @@ class TrainObs(gym.Wrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
+        out = self._obs(obs, info)
         if self._film is not None:
-            self._open_reel(seed is not None)
-        return self._obs(obs, info), self._info(info)
+            self._open_reel(seed is not None, out["rgb"])
+        return out, self._info(info)
 
     def step(self, action):
         obs, reward, term, trunc, info = self.env.step(np.asarray(action, np.float32)[None])
@@ -72,7 +73,7 @@ class TrainObs(gym.Wrapper):
         if self._reel_open:
             reel = self._film[-1]
             reel["decisions"] += 1
-            reel["frames"] += self._tagged(reel["decisions"], np.asarray(action, np.float32))
+            reel["frames"] += self._tagged(reel["decisions"], np.asarray(action, np.float32), out[0]["rgb"])
             if out[2] or out[3]:
                 reel["success"] = out[4].get("success", False)
         return out
@@ -91,7 +92,7 @@ class TrainObs(gym.Wrapper):
         self._film, self._fps = ([] if fps else None), fps
         return True
 
-    def _open_reel(self, seeded: bool) -> None:
+    def _open_reel(self, seeded: bool, rgb: np.ndarray) -> None:
         """A seeded reset starts an evaluated episode's reel with its first frame. The vector env's seedless
         auto-reset starts an episode no evaluation counts (this worker waits for the others' episodes to end):
         rendering its frames would cost as much as filming the real ones, so none are."""
@@ -99,8 +100,8 @@ class TrainObs(gym.Wrapper):
         u.film(self._fps if seeded else 0)
         u.film_frames = []
         if seeded:
-            u.film_frame()
-            self._film.append(dict(frames=self._tagged(0, None), success=None, decisions=0))
+            u.film_frame(rgb)
+            self._film.append(dict(frames=self._tagged(0, None, rgb), success=None, decisions=0))
 
     def take_film(self) -> list:
         """The reels of the episodes ended since the last call (one in progress stays)."""
@@ -110,10 +111,11 @@ class TrainObs(gym.Wrapper):
         done, self._film = self._film[:cut], self._film[cut:]
         return done
 
-    def _tagged(self, decision: int, action) -> list:
+    def _tagged(self, decision: int, action, rgb: np.ndarray) -> list:
+        """The frames filmed since the last call, tagged; the one at the decision shows the observation ``rgb``."""
         u = self.env.unwrapped
         frames, u.film_frames = u.film_frames, []
-        return [(decision, action, w, t) for w, t in frames]
+        return [(decision, action, rgb if w is None else w, t) for w, t in frames]
 
     # called by the learner through AsyncVectorEnv.call()
     def env_info(self) -> dict:
