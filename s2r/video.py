@@ -46,9 +46,10 @@ def write_mp4(path: str | Path, frames: list[np.ndarray], fps: float) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name("." + path.stem + ".tmp.mp4")
-    # x264's veryfast preset: on these frames 4.6 ms a frame against medium's 10.7, files within 2% of its size
+    # x264's ultrafast preset: the encoder shares the 2 cores with the simulators; on these frames 2.0 ms a frame
+    # against veryfast's 2.9 and medium's ~7, files ~2x veryfast's (~30 kB a second of video)
     with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error",
-                            output_params=["-preset", "veryfast"]) as w:
+                            output_params=["-preset", "ultrafast"]) as w:
         for f in frames:
             w.append_data(f)
     tmp.replace(path)
