@@ -20,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "mcap"
 PRETRAINED = ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"
 """a trained policy (scripts/make_pretrained.py; its provenance.json says how it was made)"""
+FILMED = 5
+"""the pretrained bundle's first episodes filmed: enough that one is a grasp (the shipped bundle's first success on
+the test seeds is its 4th episode)"""
 
 # (demo scale, smoke-test scale) of each step
 SCALE = {
@@ -72,10 +75,11 @@ def main(out: Path = ROOT / "runs" / "demo", smoke: bool = False) -> int:
     pre = PRETRAINED if (PRETRAINED / "policy.json").exists() else None
     replayed = pre or out / "bundle"  # a trained encoder's gap numbers mean something; a demo-scale one's do not
     if pre is not None:
-        steps.append(("the pretrained bundle (provenance.json says how it was made): held-out seeds, the first 3 filmed",
+        steps.append((f"the pretrained bundle (provenance.json says how it was made): held-out seeds, the first "
+                       f"{FILMED} filmed",
                       ["eval", "--policy", str(pre), "--episodes", str(n["pretrained_eval"]), "--out",
                        str(out / "pretrained_eval.json"), "--video", str(out / "video_pretrained"),
-                       "--video-episodes", "3"]))
+                       "--video-episodes", str(FILMED)]))
     steps.append((f"replay the sim log through {'the pretrained' if pre else 'the demo'} bundle: domain-gap report",
                   ["replay", "--policy", str(replayed), "--mcap", str(out / "sim.mcap"), "--out",
                    str(out / "replay_sim"), "--rerun", str(out / "replay_sim" / "replay.rrd")]))
@@ -106,7 +110,7 @@ def _video(out: Path) -> str:
     ev = out / "pretrained_eval.json"
     if ev.exists():
         r = json.loads(ev.read_text())
-        for k, ok in enumerate(r["successes"][:3]):
+        for k, ok in enumerate(r["successes"][:FILMED]):
             if ok:
                 mp4 = out / "video_pretrained" / f"episode_{r['seed'] + k}.mp4"
                 return f"{mp4} (a grasp of the pretrained policy)"
