@@ -171,7 +171,7 @@ class GraspDiceEnv(BaseEnv):
 
     @property
     def _default_human_render_camera_configs(self):
-        # framed on the spawn region and the lift, so a 2 cm dice spans ~8 px in the video
+        # framed on the spawn region and the lift, so a 2 cm dice spans ~6 px in the video
         pose = sapien_utils.look_at(eye=[0.85, 0.40, 0.46], target=[0.48, -0.02, 0.12])
         # 128 px: lavapipe's fill is most of a filmed frame's cost (docs/decisions.md, 2026-12-17)
         return CameraConfig("render_camera", pose, 128, 128, 0.9, 0.01, 10)
@@ -307,8 +307,11 @@ class GraspDiceEnv(BaseEnv):
         self._film_every = max(1, round(self.sim_freq / fps)) if fps else 0
         self._film_count, self.film_frames = 0, []
 
-    def film_frame(self, wrist: np.ndarray | None = None) -> None:
-        if wrist is None:
+    def film_frame(self, render_wrist: bool = True) -> None:
+        """One frame into ``film_frames``; ``render_wrist=False`` leaves its wrist view ``None`` (the caller puts the
+        observation rendered at the same instant in)."""
+        wrist = None
+        if render_wrist:
             # the sensor model's noise for this frame leaves the episode's own draws untouched
             with self.randomizer.streams_kept() if self.randomizer is not None else contextlib.nullcontext():
                 wrist = self._get_obs_sensor_data()["hand_camera"]["rgb"][0].cpu().numpy()
@@ -319,10 +322,8 @@ class GraspDiceEnv(BaseEnv):
         if getattr(self, "_film_every", 0):
             self._film_count += 1
             if self._film_count % self._film_every == 0:
-                if self._film_count % self._sim_steps_per_control == 0:  # the observation comes next
-                    self.film_frames.append((None, self.render_rgb_array("render_camera")[0].cpu().numpy()))
-                else:
-                    self.film_frame()
+                # at the waypoint's end the observation comes next: its frame is the wrist view
+                self.film_frame(render_wrist=self._film_count % self._sim_steps_per_control != 0)
 
     def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict:
         data = super()._get_obs_sensor_data(apply_texture_transforms)

@@ -100,7 +100,7 @@ class TrainObs(gym.Wrapper):
         u.film(self._fps if seeded else 0)
         u.film_frames = []
         if seeded:
-            u.film_frame(rgb)
+            u.film_frame(render_wrist=False)  # the reset's observation is the wrist view
             self._film.append(dict(frames=self._tagged(0, None, rgb), success=None, decisions=0))
 
     def take_film(self) -> list:
