@@ -2,8 +2,11 @@
 robustness, so each is trained under another profile or at another scale (short runs: behaviour cloning, one
 critic-only update, no fine-tuning), and the default recipe's own cloned and fine-tuned policies join them.
 
-    python scripts/make_transfer_policies.py --out runs/transfer_policies \\
-        [--recipe-run runs/learning/critic_recipe_s0]      # adds its bc.pt and latest.pt
+    python scripts/make_transfer_policies.py --out runs/transfer_policies [--only none_bc1200 light_bc1200] \\
+        [--recipe-run runs/learning/rl_recipe_s0] \\
+        [--checkpoint dagger_final=runs/learning/rl_dagger_only_s0/checkpoints/latest.pt]
+
+`--recipe-run` adds that run's bc.pt and latest.pt; `--checkpoint` any other checkpoint under a name.
 
 Resumable policy by policy (a bundle that exists is kept). Writes results/transfer_policies.json: how each was
 made (command, commit), its held-out success under its own profile at the end of cloning.
@@ -26,10 +29,11 @@ from s2r.io import write_json  # noqa: E402
 SHORT = ["--total-steps", "128", "--critic-warmup", "1", "--eval-episodes", "20", "--no-tensorboard",
          "--time-limit-min", "0"]
 POLICIES = {  # name -> s2r train flags
+    "none_bc1200": ["--profile", "none", "--demo-episodes", "1200", "--bc-epochs", "20"],
+    "light_bc1200": ["--profile", "light", "--demo-episodes", "1200", "--bc-epochs", "20"],
     "none_bc400": ["--profile", "none", "--demo-episodes", "400", "--bc-epochs", "10"],
     "light_bc400": ["--profile", "light", "--demo-episodes", "400", "--bc-epochs", "10"],
     "full_bc200": ["--profile", "full", "--demo-episodes", "200", "--bc-epochs", "6"],
-    "full_bc600": ["--profile", "full", "--demo-episodes", "600", "--bc-epochs", "10"],
 }
 
 
@@ -55,27 +59,33 @@ def make(name: str, flags: list[str], out: Path) -> dict:
                 minutes=(time.time() - t0) / 60 if made_now else None)
 
 
+def exported(name: str, checkpoint: Path, out: Path) -> dict:
+    """An existing checkpoint (e.g. a learning-benchmark run's bc.pt or latest.pt) as a named bundle."""
+    bundle = out / "bundles" / name
+    if not bundle.exists():
+        s2r("export", "--checkpoint", str(checkpoint), "--out", str(bundle))
+    return dict(name=name, bundle=str(bundle), command=f"s2r export --checkpoint {checkpoint}",
+                source_run=str(checkpoint.parents[1]), commit=git_commit())
+
+
 def from_recipe(run: Path, out: Path) -> list[dict]:
     """The recipe run's cloned (bc.pt) and final (latest.pt) policies, exported."""
-    made = []
-    for name, ck in (("recipe_bc", "bc.pt"), ("recipe_final", "latest.pt")):
-        bundle = out / "bundles" / name
-        if not bundle.exists():
-            s2r("export", "--checkpoint", str(run / "checkpoints" / ck), "--out", str(bundle))
-        made.append(dict(name=name, bundle=str(bundle), command=f"s2r export --checkpoint {run}/checkpoints/{ck}",
-                         source_run=str(run), commit=git_commit()))
-    return made
+    return [exported(name, run / "checkpoints" / ck, out) for name, ck in (("recipe_bc", "bc.pt"),
+                                                                           ("recipe_final", "latest.pt"))]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer_policies")
     ap.add_argument("--recipe-run", type=Path, help="a default-recipe run whose bc.pt and latest.pt join the set")
+    ap.add_argument("--checkpoint", nargs="+", default=[], metavar="NAME=PATH",
+                    help="more policies from existing checkpoints (e.g. dagger_final=runs/learning/x/checkpoints/latest.pt)")
     ap.add_argument("--only", nargs="+", choices=list(POLICIES))
     args = ap.parse_args()
-    made = [make(n, POLICIES[n], args.out) for n in (args.only or POLICIES)]
+    made = [make(n, POLICIES[n], args.out) for n in (args.only if args.only is not None else POLICIES)]
     if args.recipe_run:
         made += from_recipe(args.recipe_run, args.out)
+    made += [exported(n, Path(p), args.out) for n, p in (c.split("=", 1) for c in args.checkpoint)]
     write_json(ROOT / "results" / "transfer_policies.json", dict(date=time.strftime("%Y-%m-%d"), policies=made))
     for m in made:
         print(f"{m['name']:<14} {m['bundle']}  {m.get('held_out_success_own_profile', '')}")
