@@ -163,7 +163,8 @@ def run(cfg: TransferConfig) -> dict:
         _write_calibrations(cfg, names, result)
     print(_table(pairs, result))
     return dict(out=str(out / "transfer.json"), pairs=len(pairs), headline=result["headline"]["metric"],
-                pearson=result["headline"].get("pearson"), mmrv=result["headline"].get("mmrv"))
+                pearson=result["headline"].get("pearson"), mmrv=result["headline"].get("mmrv"),
+                mmrv_pooled=result["headline"].get("mmrv_pooled"))
 
 
 def _write_calibrations(cfg: TransferConfig, names: list[str], result: dict) -> None:
@@ -181,8 +182,9 @@ def _table(pairs: list[dict], result: dict) -> str:
         lines.append(f"{p['policy']:<24} {p['domain']:<18} {p['success_rate']:>8.2f} "
                      f"{'-' if v is None else format(v, '.4g'):>16}")
     h = result["headline"]
-    lines.append(f"headline {m}: Pearson r {h.get('pearson')}, MMRV {h.get('mmrv')}, leave-one-domain-out within "
-                 f"10 points: {h.get('lodo_within_10')}")
+    lines.append(f"headline {m}: Pearson r {h.get('pearson')}, MMRV {h.get('mmrv')} (policies ranked per domain, "
+                 f"SimplerEnv's) / {h.get('mmrv_pooled')} (all pairs), leave-one-domain-out within 10 points: "
+                 f"{h.get('lodo_within_10')}")
     return "\n".join(lines)
 
 

@@ -48,9 +48,9 @@ def main() -> None:
                           for p in res["pairs"]])
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
     print(f"\n{len(res['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
-          f"{h['spearman_within']}, MMRV {h['mmrv']}, leave-one-domain-out within 10 points {h['lodo_within_10']}")
+          f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, leave-one-domain-out within 10 points {h['lodo_within_10']}")
     for m, s in res["metrics"].items():
-        print(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']}, Spearman within (worst) {s['spearman_within_max']}")
+        print(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman within (worst) {s['spearman_within_max']}")
 
 
 if __name__ == "__main__":

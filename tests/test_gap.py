@@ -34,6 +34,8 @@ def test_pearson_spearman_and_mmrv_on_small_tables():
     # the one misordered pair is (1, 2), apart by 0.2 in success: worst violations (0, .2, .2, 0) -> mean 0.1
     assert mmrv(proxy, success) == pytest.approx(0.1)
     assert mmrv(success, success) == 0.0
+    # SimplerEnv's strict comparison: a proxy tie between 0.5 and 0.3 is a violation of the better one only
+    assert mmrv([1.0, 1.0], [0.5, 0.3]) == pytest.approx(0.1)
     assert spearman([1, 1, 2], [1, 2, 3]) == pytest.approx(np.sqrt(3) / 2)  # ties share rank 1.5
     assert np.isnan(pearson([1, 1], [1, 2]))
 

@@ -26,6 +26,16 @@ def test_calibration_fits_a_line_predicts_inside_its_range_and_refuses_outside()
     assert fit(pairs[:2], "frechet") is None  # two points: no line with a residual
 
 
+def test_mmrv_ranks_the_policies_of_each_domain_as_simplerenv_and_pooled_across_domains():
+    pairs = [pair("a", "d0", 0.9, g=0.1), pair("b", "d0", 0.7, g=0.2),
+             pair("a", "d1", 0.4, g=0.5), pair("b", "d1", 0.6, g=0.15)]
+    s = summarize(pairs, metrics=("g",))["metrics"]["g"]
+    # within each domain the smaller gap is the better policy: no violation (SimplerEnv's setting)
+    assert s["mmrv"] == 0.0 and s["mmrv_per_domain"] == {"d0": 0.0, "d1": 0.0}
+    # pooled, b in d1 (gap 0.15) is ranked above b in d0 (0.2) but succeeds 0.1 less: (0, .1, 0, .1) -> 0.05
+    assert s["mmrv_pooled"] == pytest.approx(0.05)
+
+
 def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_out_domain():
     rng = np.random.default_rng(0)
     pairs = []

@@ -52,15 +52,25 @@ def _num(x: float) -> float | None:
 
 
 def metric_scores(pairs: list[dict], metric: str) -> dict:
-    """Pearson r (pooled), Spearman rho within each policy, MMRV (pooled; proxy = -gap) of one metric."""
+    """Pearson r (pooled), Spearman rho within each policy, and MMRV (proxy = -gap) two ways: SimplerEnv's, over
+    the policies of one domain (its evaluation setting) and averaged over the domains with two or more policies
+    (``mmrv``, per domain in ``mmrv_per_domain``), and over every pair at once (``mmrv_pooled``: stricter, a
+    pair of one domain against a pair of another counts too)."""
     x, y, keep = _xy(pairs, metric)
     within = {}
     for pol in sorted({p["policy"] for p in keep}):
         xs, ys, _ = _xy([p for p in keep if p["policy"] == pol], metric)
         within[pol] = _num(spearman(xs, ys))
+    per_domain = {}
+    for dom in sorted({p["domain"] for p in keep}):
+        xs, ys, _ = _xy([p for p in keep if p["domain"] == dom], metric)
+        if len(xs) > 1:
+            per_domain[dom] = _num(mmrv(-xs, ys))
     rhos = [v for v in within.values() if v is not None]
+    doms = [v for v in per_domain.values() if v is not None]
     return dict(pearson=_num(pearson(x, y)), spearman_within=within, spearman_within_max=max(rhos) if rhos else None,
-                mmrv=_num(mmrv(-x, y)), pairs=len(keep))
+                mmrv=float(np.mean(doms)) if doms else None, mmrv_per_domain=per_domain,
+                mmrv_pooled=_num(mmrv(-x, y)), pairs=len(keep))
 
 
 def fit(pairs: list[dict], metric: str) -> dict | None:

@@ -1,10 +1,12 @@
 """How well a score ranks and predicts closed-loop success: Pearson r, Spearman rho and SimplerEnv's MMRV.
 
 MMRV (mean maximum rank violation; Li et al. 2024, "Evaluating Real-World Robot Manipulation Policies in
-Simulation"): for items i, j with a proxy value p (higher = predicted better) and a measured success s, a rank
-violation is |s_i - s_j| when p orders the pair one way and s the other; MMRV is the mean over i of the largest
-violation i takes part in. 0: the proxy never misorders a pair; a misordered pair costs what their successes
-differ by. For a gap score, where lower means closer to training, pass the negated score as the proxy.
+Simulation", SimplerEnv's ``mean_maximum_rank_violation``): for policies i, j with a proxy value p (higher =
+predicted better) and a measured success s, i suffers a rank violation |s_i - s_j| when ``(p_i > p_j) != (s_i >
+s_j)``; MMRV is the mean over i of the largest violation i suffers. 0: the proxy never misorders a pair; a
+misordered pair costs what their successes differ by; a proxy tie between policies whose successes differ counts
+(the strict comparison, as SimplerEnv's). SimplerEnv computes it over the policies of one evaluation setting; for a
+gap score, where lower means closer to training, pass the negated score as the proxy.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ def mmrv(proxy, success) -> float:
     worst = np.zeros(n)
     for i in range(n):
         for j in range(n):
-            if i != j and (p[i] < p[j]) != (s[i] < s[j]):
+            if i != j and (p[i] > p[j]) != (s[i] > s[j]):
                 worst[i] = max(worst[i], abs(s[i] - s[j]))
     return float(worst.mean())
 
