@@ -29,7 +29,8 @@ def main() -> None:
     ap.add_argument("--bundles", type=Path, nargs="+", required=True)
     ap.add_argument("--domains", nargs="+", default=domain_names())
     ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--log-episodes", type=int, default=8)
+    # 40 expert episodes (~250 frames) a domain: s2r transfer's 8 (~45 frames) leave the gap metrics too noisy
+    ap.add_argument("--log-episodes", type=int, default=40)
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer")
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d"))
     args = ap.parse_args()
@@ -48,9 +49,11 @@ def main() -> None:
                           for p in res["pairs"]])
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
     print(f"\n{len(res['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
-          f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, leave-one-domain-out within 10 points {h['lodo_within_10']}")
+          f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
+          f"leave-one-domain-out within 10 points {h['lodo_within_10']}")
     for m, s in res["metrics"].items():
-        print(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman within (worst) {s['spearman_within_max']}")
+        print(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman within "
+              f"(worst) {s['spearman_within_max']}")
 
 
 if __name__ == "__main__":

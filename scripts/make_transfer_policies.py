@@ -34,7 +34,10 @@ POLICIES = {  # name -> s2r train flags
     "none_bc400": ["--profile", "none", "--demo-episodes", "400", "--bc-epochs", "10"],
     "light_bc400": ["--profile", "light", "--demo-episodes", "400", "--bc-epochs", "10"],
     "full_bc200": ["--profile", "full", "--demo-episodes", "200", "--bc-epochs", "6"],
+    "full_bc4": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "4"],
 }
+RECIPE_DEMOS = {"full_bc4"}
+"""cloned from the --recipe-run's own demos.npz (the default recipe's 2,500 demos, linked), for 4 epochs of its 20"""
 
 
 def git_commit() -> str:
@@ -45,8 +48,13 @@ def s2r(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "s2r", *args], check=True, cwd=ROOT)
 
 
-def make(name: str, flags: list[str], out: Path) -> dict:
+def make(name: str, flags: list[str], out: Path, recipe_run: Path | None = None) -> dict:
     run_dir, bundle = out / "runs" / name, out / "bundles" / name
+    if name in RECIPE_DEMOS and not (run_dir / "demos.npz").exists():
+        if recipe_run is None:
+            raise SystemExit(f"{name} clones the recipe's demos: pass --recipe-run")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "demos.npz").symlink_to((recipe_run / "demos.npz").resolve())
     cmd = ["train", "--run-dir", str(run_dir), "--seed", "0", *flags, *SHORT]
     t0, made_now = time.time(), not bundle.exists()
     if made_now:
@@ -79,10 +87,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer_policies")
     ap.add_argument("--recipe-run", type=Path, help="a default-recipe run whose bc.pt and latest.pt join the set")
     ap.add_argument("--checkpoint", nargs="+", default=[], metavar="NAME=PATH",
-                    help="more policies from existing checkpoints (e.g. dagger_final=runs/learning/x/checkpoints/latest.pt)")
+                    help="more policies from existing checkpoints (dagger_final=runs/x/checkpoints/latest.pt)")
     ap.add_argument("--only", nargs="+", choices=list(POLICIES))
     args = ap.parse_args()
-    made = [make(n, POLICIES[n], args.out) for n in (args.only if args.only is not None else POLICIES)]
+    names = args.only if args.only is not None else POLICIES
+    made = [make(n, POLICIES[n], args.out, args.recipe_run) for n in names]
     if args.recipe_run:
         made += from_recipe(args.recipe_run, args.out)
     made += [exported(n, Path(p), args.out) for n, p in (c.split("=", 1) for c in args.checkpoint)]
