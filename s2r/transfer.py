@@ -41,6 +41,10 @@ class TransferConfig:
     log_episodes: int = 8
     """expert-driven episodes in each domain's gap log"""
     log_seed: int = SEEDS.gap_log.start
+    log_size: Optional[int] = None
+    """pixels of the gap logs' frames (default: the policies' own image size). A domain's sensor effects (noise,
+    blur, JPEG, the path tracer's 2-sample noise) are drawn in the rendered image's pixels, so a 256-pixel log that
+    replay shrinks 4x to the policy's 64 shows a quarter of the blur and of the noise the closed loop runs in"""
     num_envs: int = 2
     video: bool = True
     """film each pair's first episode (videos/POLICY__DOMAIN/)"""
@@ -90,16 +94,29 @@ def _check(cfg: TransferConfig) -> None:
             raise UserError(f"--domains {d}: {e}") from None
 
 
-def gap_log(cfg: TransferConfig, domain: str) -> Path:
-    """The domain's expert-driven log (written once, then reused by every policy and every resumed run)."""
+def log_size(cfg: TransferConfig) -> int:
+    """The gap logs' frame size: --log-size, else the largest image any of the policies takes."""
+    if cfg.log_size is not None:
+        return cfg.log_size
+    return max(json.loads((Path(p) / "policy.json").read_text())["observation"]["image"]["height"]
+               for p in cfg.policies)
+
+
+def gap_log(cfg: TransferConfig, domain: str, size: int) -> Path:
+    """The domain's expert-driven log at ``size`` pixels (written once, then reused by every policy and every
+    resumed run; the size is in the name, so a log of another size is never taken for it)."""
     from s2r.record import RecordConfig
     from s2r.record import run as record
 
-    log = Path(cfg.out) / "logs" / f"{_domain_name(domain)}.mcap"
+    log = Path(cfg.out) / "logs" / f"{_domain_name(domain)}_{size}px.mcap"
     if not log.exists():
-        record(RecordConfig(out=log, episodes=cfg.log_episodes, seed=cfg.log_seed, env=EnvConfig(profile=domain),
-                            torch_threads=cfg.torch_threads))
+        record(RecordConfig(out=log, episodes=cfg.log_episodes, seed=cfg.log_seed, log_size=size,
+                            env=EnvConfig(profile=domain), torch_threads=cfg.torch_threads))
     return log
+
+
+def _log_pixels(log: Path) -> int:
+    return int(re.search(r"_(\d+)px\.mcap$", log.name).group(1))
 
 
 def gap_metrics(report: dict) -> dict:
@@ -132,7 +149,8 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     ev = json.loads(ev_path.read_text())
     pair = dict(policy=pname, bundle=str(policy), domain=dname, domain_source=domain, gap=gap,
                 success_rate=ev["success_rate"], successes=int(sum(ev["successes"])), episodes=ev["episodes"],
-                success_ci95=ev["success_ci95"], seed=cfg.seed, log=str(log), log_episodes=cfg.log_episodes)
+                success_ci95=ev["success_ci95"], seed=cfg.seed, log=str(log), log_episodes=cfg.log_episodes,
+                log_size=_log_pixels(log))
     write_json(path, pair)
     return pair
 
@@ -149,13 +167,14 @@ def run(cfg: TransferConfig) -> dict:
     names = _names([Path(p) for p in cfg.policies])
     pairs = []
     todo = [(p, n, d) for d in cfg.domains for p, n in zip(cfg.policies, names)]
+    size = log_size(cfg)
     bar = tqdm(todo, desc="transfer", unit="pair")
     for policy, pname, domain in bar:
         bar.set_postfix(policy=pname, domain=_domain_name(domain))
-        pairs.append(run_pair(cfg, Path(policy), pname, domain, gap_log(cfg, domain)))
+        pairs.append(run_pair(cfg, Path(policy), pname, domain, gap_log(cfg, domain, size)))
     result = summarize(pairs)
     result.update(config=dict(episodes=cfg.episodes, seed=cfg.seed, log_episodes=cfg.log_episodes,
-                              log_seed=cfg.log_seed, domains=list(cfg.domains),
+                              log_seed=cfg.log_seed, log_size=size, domains=list(cfg.domains),
                               policies=[str(p) for p in cfg.policies]))
     write_json(out / "transfer.json", result)
     plot_pairs(pairs, result, out / "transfer.png")

@@ -95,7 +95,11 @@ def main() -> None:
     if args.recipe_run:
         made += from_recipe(args.recipe_run, args.out)
     made += [exported(n, Path(p), args.out) for n, p in (c.split("=", 1) for c in args.checkpoint)]
-    write_json(ROOT / "results" / "transfer_policies.json", dict(date=time.strftime("%Y-%m-%d"), policies=made))
+    # merged by name into what earlier invocations recorded (one policy at a time is a valid way to build the set)
+    path = ROOT / "results" / "transfer_policies.json"
+    old = json.loads(path.read_text())["policies"] if path.exists() else []
+    keep = [p for p in old if p["name"] not in {m["name"] for m in made}]
+    write_json(path, dict(date=time.strftime("%Y-%m-%d"), policies=keep + made))
     for m in made:
         print(f"{m['name']:<14} {m['bundle']}  {m.get('held_out_success_own_profile', '')}")
 

@@ -81,7 +81,9 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     assert r.returncode == 0 and (out / "pairs" / "policy__mine.json").stat().st_mtime == mtime
     cal = json.loads((pol / "calibration.json").read_text())
     assert cal["metric"] == res["headline"]["metric"] and cal["pairs"] == 3
-    r = run_cli("replay", "--policy", str(pol), "--mcap", str(out / "logs" / "mine.mcap"), "--out",
+    # the gap logs are at the policy's own size: the domain's sensor effects as the closed loop sees them
+    assert all(p["log_size"] == 64 for p in res["pairs"]) and res["config"]["log_size"] == 64
+    r = run_cli("replay", "--policy", str(pol), "--mcap", str(out / "logs" / "mine_64px.mcap"), "--out",
                 str(tmp_path / "rep"), "--no-figures")
     assert r.returncode == 0, r.stderr[-2000:]
     topic = json.loads((tmp_path / "rep" / "report.json").read_text())["files"][0]["topics"][0]
