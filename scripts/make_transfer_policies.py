@@ -34,10 +34,11 @@ POLICIES = {  # name -> s2r train flags
     "none_bc400": ["--profile", "none", "--demo-episodes", "400", "--bc-epochs", "10"],
     "light_bc400": ["--profile", "light", "--demo-episodes", "400", "--bc-epochs", "10"],
     "full_bc200": ["--profile", "full", "--demo-episodes", "200", "--bc-epochs", "6"],
-    "full_bc4": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "4"],
+    "full_bc8": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "8"],
 }
-RECIPE_DEMOS = {"full_bc4"}
-"""cloned from the --recipe-run's own demos.npz (the default recipe's 2,500 demos, linked), for 4 epochs of its 20"""
+RECIPE_DEMOS = {"full_bc8"}
+"""cloned from the --recipe-run's own demos.npz (the default recipe's 2,500 demos, linked), for 8 epochs of its 20
+(4 epochs: 0% under full, not kept)"""
 
 
 def git_commit() -> str:

@@ -34,6 +34,9 @@ def test_mmrv_ranks_the_policies_of_each_domain_as_simplerenv_and_pooled_across_
     assert s["mmrv"] == 0.0 and s["mmrv_per_domain"] == {"d0": 0.0, "d1": 0.0}
     # pooled, b in d1 (gap 0.15) is ranked above b in d0 (0.2) but succeeds 0.1 less: (0, .1, 0, .1) -> 0.05
     assert s["mmrv_pooled"] == pytest.approx(0.05)
+    # a policy failing everywhere (0-2%) has no order of domains to rank: its rho is undefined, not noise
+    flat = pairs + [pair("c", "d0", 0.02, g=0.9), pair("c", "d1", 0.0, g=0.8)]
+    assert summarize(flat, metrics=("g",))["metrics"]["g"]["spearman_within"]["c"] is None
 
 
 def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_out_domain():

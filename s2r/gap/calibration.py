@@ -21,6 +21,10 @@ import numpy as np
 
 from .validation import mmrv, pearson, spearman
 
+MIN_SPREAD = 0.10
+"""a policy whose successes over the domains span less than this has no order to rank (at 100 episodes a pair,
+10 points are ~2 standard errors of a rate): its within-policy Spearman rho is left undefined, not noise"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction")
 
@@ -52,15 +56,15 @@ def _num(x: float) -> float | None:
 
 
 def metric_scores(pairs: list[dict], metric: str) -> dict:
-    """Pearson r (pooled), Spearman rho within each policy, and MMRV (proxy = -gap) two ways: SimplerEnv's, over
-    the policies of one domain (its evaluation setting) and averaged over the domains with two or more policies
-    (``mmrv``, per domain in ``mmrv_per_domain``), and over every pair at once (``mmrv_pooled``: stricter, a
-    pair of one domain against a pair of another counts too)."""
+    """Pearson r (pooled), Spearman rho within each policy (None where its successes span < MIN_SPREAD), and MMRV
+    (proxy = -gap) two ways: SimplerEnv's, over the policies of one domain (its evaluation setting) and averaged
+    over the domains with two or more policies (``mmrv``, per domain in ``mmrv_per_domain``), and over every pair
+    at once (``mmrv_pooled``: stricter, a pair of one domain against a pair of another counts too)."""
     x, y, keep = _xy(pairs, metric)
     within = {}
     for pol in sorted({p["policy"] for p in keep}):
         xs, ys, _ = _xy([p for p in keep if p["policy"] == pol], metric)
-        within[pol] = _num(spearman(xs, ys))
+        within[pol] = _num(spearman(xs, ys)) if len(ys) and np.ptp(ys) >= MIN_SPREAD else None
     per_domain = {}
     for dom in sorted({p["domain"] for p in keep}):
         xs, ys, _ = _xy([p for p in keep if p["domain"] == dom], metric)
@@ -144,5 +148,5 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
                 lodo_predictions=lodo["predictions"], calibrations=cals, pooled_calibration=pooled)
 
 
-__all__ = ["METRICS", "choose", "fit", "gap_values", "leave_one_domain_out", "metric_scores", "predict",
+__all__ = ["METRICS", "MIN_SPREAD", "choose", "fit", "gap_values", "leave_one_domain_out", "metric_scores", "predict",
            "predicted_success", "summarize"]
