@@ -3,8 +3,8 @@ leave-one-domain-out, and the calibration that turns a log's gap into a predicte
 
 A pair is {policy, domain, gap: {metric: value}, success_rate, episodes}. Every gap metric grows with the gap, so a
 good one correlates negatively with success. The headline is chosen inside the leave-one-domain-out loop: for each
-domain, the metric with the most negative pooled Pearson r on the *other* domains is picked and calibrated there,
-and predicts that domain's pairs; the headline is the metric picked in most folds. So the figures quoted for it
+domain, the metric that ranks best (``rank_score``: Pearson r pooled, Spearman rho within each policy, MMRV) on the
+*other* domains is picked and calibrated there, and predicts that domain's pairs; the headline is the metric picked in most folds. So the figures quoted for it
 (Pearson, MMRV on all pairs; the leave-one-out hits) were never used to pick it fold by fold.
 
 Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval adds 1.96 residual standard
@@ -25,17 +25,30 @@ MIN_SPREAD = 0.10
 """a policy whose successes over the domains span less than this has no order to rank (at 100 episodes a pair,
 10 points are ~2 standard errors of a rate): its within-policy Spearman rho is left undefined, not noise"""
 
+LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error")
+"""metrics that also compete on a log10 scale (``log_<name>``): a policy that fails a domain outright errs by 10x
+what a working one does (a tcp 18 cm off against 2), and success, bounded at 0, is nearer linear in the log"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
-           "gripper_disagreement", "miss_fraction")
+           "gripper_disagreement", "miss_fraction") + tuple(f"log_{m}" for m in LOG_SCALE)
 
 
 def gap_values(gap: dict) -> dict:
     """A replay topic's ``gap`` section as {metric: value} (None where the report has none)."""
     ood, ole = gap.get("ood") or {}, gap.get("open_loop_error") or {}
-    return dict(frechet=gap.get("frechet"), kid=gap.get("kid"), ood=ood.get("mean"),
-                ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
-                open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
-                gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"))
+    v = dict(frechet=gap.get("frechet"), kid=gap.get("kid"), ood=ood.get("mean"),
+             ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
+             open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
+             gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"))
+    return add_log_scale(v)
+
+
+def add_log_scale(values: dict) -> dict:
+    """``values`` with its LOG_SCALE metrics' log10 added where missing (pairs written before they existed)."""
+    for m in LOG_SCALE:
+        x = values.get(m)
+        values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
+    return values
 
 
 def predicted_success(calibration: dict | None, gap: dict) -> dict:
@@ -103,12 +116,18 @@ def predict(cal: dict, gap: float | None) -> dict:
                 gap=float(gap), note=None)
 
 
+def rank_score(scores: dict) -> float:
+    """How well a metric ranks, from its metric_scores: the mean of its pooled Pearson r and its mean Spearman rho
+    within the policies that have an order to rank (both -1 at best), plus its MMRV. Pearson alone rewards a
+    metric that only tells working policies from broken ones; rho within alone ignores the policies' levels."""
+    rhos = [v for v in scores["spearman_within"].values() if v is not None]
+    r = scores["pearson"] if scores["pearson"] is not None else 1.0
+    return (r + (float(np.mean(rhos)) if rhos else 1.0)) / 2 + (scores["mmrv"] if scores["mmrv"] is not None else 1.0)
+
+
 def choose(pairs: list[dict], metrics=METRICS) -> str:
-    """The metric with the most negative pooled Pearson r on these pairs (ties: the smaller MMRV)."""
-    def key(m):
-        s = metric_scores(pairs, m)
-        return (s["pearson"] if s["pearson"] is not None else 2.0, s["mmrv"] if s["mmrv"] is not None else 2.0)
-    return min(metrics, key=key)
+    """The metric that ranks success best on these pairs (the smallest rank_score)."""
+    return min(metrics, key=lambda m: rank_score(metric_scores(pairs, m)))
 
 
 def leave_one_domain_out(pairs: list[dict], metrics=METRICS) -> dict:
@@ -130,7 +149,9 @@ def leave_one_domain_out(pairs: list[dict], metrics=METRICS) -> dict:
 
 def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
-    its figures, and the calibrations per policy and pooled."""
+    its figures, and the calibrations per policy and pooled. Each pair's gap gains its log-scale metrics in place."""
+    for p in pairs:
+        add_log_scale(p["gap"])
     scores = {m: metric_scores(pairs, m) for m in metrics}
     lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
                                                                                                  predictions=[])
@@ -148,5 +169,5 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
                 lodo_predictions=lodo["predictions"], calibrations=cals, pooled_calibration=pooled)
 
 
-__all__ = ["METRICS", "MIN_SPREAD", "choose", "fit", "gap_values", "leave_one_domain_out", "metric_scores", "predict",
-           "predicted_success", "summarize"]
+__all__ = ["LOG_SCALE", "METRICS", "MIN_SPREAD", "add_log_scale", "choose", "fit", "gap_values",
+           "leave_one_domain_out", "metric_scores", "predict", "predicted_success", "rank_score", "summarize"]
