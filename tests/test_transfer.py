@@ -39,6 +39,17 @@ def test_mmrv_ranks_the_policies_of_each_domain_as_simplerenv_and_pooled_across_
     assert summarize(flat, metrics=("g",))["metrics"]["g"]["spearman_within"]["c"] is None
 
 
+def test_the_headline_rule_weighs_ranking_within_each_policy_beside_pooled_pearson():
+    from s2r.gap.calibration import rank_score
+
+    # telling working policies from a broken one (Pearson -0.95) while ordering each one's domains backwards ...
+    level = dict(pearson=-0.95, spearman_within={"a": 1.0, "b": 1.0, "c": None}, mmrv=0.10)
+    # ... ranks worse than a metric a little weaker pooled that orders every policy's domains right
+    rank = dict(pearson=-0.85, spearman_within={"a": -1.0, "b": -1.0, "c": None}, mmrv=0.0)
+    assert rank_score(rank) == pytest.approx(-0.925) and rank_score(level) == pytest.approx(0.125)
+    assert rank_score(dict(pearson=None, spearman_within={}, mmrv=None)) == 2.0  # nothing known: last
+
+
 def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_out_domain():
     rng = np.random.default_rng(0)
     pairs = []
