@@ -39,6 +39,22 @@ def test_mmrv_ranks_the_policies_of_each_domain_as_simplerenv_and_pooled_across_
     assert summarize(flat, metrics=("g",))["metrics"]["g"]["spearman_within"]["c"] is None
 
 
+def test_a_log_without_commanded_actions_is_predicted_from_the_label_free_fallback():
+    from s2r.gap.calibration import predicted_success
+
+    pairs = [pair("a", f"d{i}", 0.9 - 0.2 * i, open_loop_error=0.05 + 0.01 * i, frechet=1.0 + i * (1 + 0.3 * (i == 2)))
+             for i in range(4)]
+    res = summarize(pairs, metrics=("open_loop_error", "frechet"))
+    cal = res["calibrations"]["a"]
+    assert cal["metric"] == "open_loop_error" and cal["fallback"]["metric"] == "frechet"
+    assert res["label_free"]["headline"]["metric"] == "frechet"
+    with_actions = predicted_success(cal, dict(frechet=2.0, open_loop_error=dict(mean=0.065)))
+    assert with_actions["predicted_success"] == pytest.approx(0.6) and with_actions["metric"] == "open_loop_error"
+    without = predicted_success(cal, dict(frechet=2.0, open_loop_error=dict(note="no logged action topic")))
+    assert without["metric"] == "frechet" and "needs the commanded actions" in without["note"]
+    assert without["predicted_success"] == pytest.approx(cal["fallback"]["intercept"] + 2.0 * cal["fallback"]["slope"])
+
+
 def test_the_headline_rule_weighs_ranking_within_each_policy_beside_pooled_pearson():
     from s2r.gap.calibration import rank_score
 

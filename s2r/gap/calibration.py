@@ -52,10 +52,18 @@ def add_log_scale(values: dict) -> dict:
 
 
 def predicted_success(calibration: dict | None, gap: dict) -> dict:
-    """What a replay reports for one topic: the bundle's calibration applied to its gap, or why there is none."""
+    """What a replay reports for one topic: the bundle's calibration applied to its gap, or why there is none. A
+    log without the commanded actions has no open-loop metric: then the calibration's label-free fallback."""
     if calibration is None:
         return dict(predicted_success=None, note="this bundle has no calibration.json: run `s2r transfer` with it")
-    return predict(calibration, gap_values(gap).get(calibration["metric"]))
+    values = gap_values(gap)
+    fb = calibration.get("fallback")
+    if values.get(calibration["metric"]) is None and fb is not None:
+        out = predict(fb, values.get(fb["metric"]))
+        why = (f"no {calibration['metric']} for this log (it needs the commanded actions): predicted from "
+               f"{fb['metric']}, the best metric without them")
+        return dict(out, note=why + (f"; {out['note']}" if out.get("note") else ""))
+    return predict(calibration, values.get(calibration["metric"]))
 
 
 def _xy(pairs: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray, list[dict]]:
@@ -147,11 +155,12 @@ def leave_one_domain_out(pairs: list[dict], metrics=METRICS) -> dict:
     return dict(picks=picks, predictions=preds)
 
 
-def summarize(pairs: list[dict], metrics=METRICS) -> dict:
-    """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
-    its figures, and the calibrations per policy and pooled. Each pair's gap gains its log-scale metrics in place."""
-    for p in pairs:
-        add_log_scale(p["gap"])
+LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_frechet", "log_ood")
+"""metrics a log without the commanded actions still has (the open-loop ones compare the policy with them)"""
+
+
+def _verdict(pairs: list[dict], metrics) -> tuple[str, dict, dict, dict]:
+    """(headline, its figures, the leave-one-domain-out predictions, its calibrations per policy and pooled)."""
     scores = {m: metric_scores(pairs, m) for m in metrics}
     lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
                                                                                                  predictions=[])
@@ -163,11 +172,29 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     for pol, c in cals.items():
         if c is None and pooled is not None:
             cals[pol] = dict(pooled, note="pooled over every policy: too few pairs of its own")
-    return dict(pairs=pairs, metrics=scores, headline=dict(metric=headline, **scores[headline],
-                                                           lodo_picks=lodo["picks"],
-                                                           lodo_within_10=float(np.mean(hits)) if hits else None),
-                lodo_predictions=lodo["predictions"], calibrations=cals, pooled_calibration=pooled)
+    figures = dict(metric=headline, **scores[headline], lodo_picks=lodo["picks"],
+                   lodo_within_10=float(np.mean(hits)) if hits else None)
+    return headline, figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
 
-__all__ = ["LOG_SCALE", "METRICS", "MIN_SPREAD", "add_log_scale", "choose", "fit", "gap_values",
+def summarize(pairs: list[dict], metrics=METRICS) -> dict:
+    """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
+    its figures, and the calibrations per policy and pooled. The same for the metrics a log without commanded
+    actions has (``label_free``): each calibration carries that one as its ``fallback``. Each pair's gap gains its
+    log-scale metrics in place."""
+    for p in pairs:
+        add_log_scale(p["gap"])
+    headline, figures, lodo, cal = _verdict(pairs, metrics)
+    free = [m for m in metrics if m in LABEL_FREE]
+    fb = _verdict(pairs, free)[1:] if free and headline not in free else None
+    cals = cal["per_policy"]
+    if fb is not None:
+        fb_cals = fb[2]["per_policy"]
+        cals = {pol: dict(c, fallback=fb_cals.get(pol)) if c is not None else None for pol, c in cals.items()}
+    return dict(pairs=pairs, metrics=cal["scores"], headline=figures, lodo_predictions=lodo["predictions"],
+                calibrations=cals, pooled_calibration=cal["pooled"],
+                label_free=dict(headline=fb[0], lodo_predictions=fb[1]["predictions"]) if fb else None)
+
+
+__all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "MIN_SPREAD", "add_log_scale", "choose", "fit", "gap_values",
            "leave_one_domain_out", "metric_scores", "predict", "predicted_success", "rank_score", "summarize"]
