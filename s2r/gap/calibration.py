@@ -165,7 +165,9 @@ def _verdict(pairs: list[dict], metrics) -> tuple[str, dict, dict, dict]:
     lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
                                                                                                  predictions=[])
     counts = Counter(lodo["picks"].values())
-    headline = counts.most_common(1)[0][0] if counts else choose(pairs, metrics)
+    # the metric picked in most folds; a tie between folds' picks goes to the better rank on the whole table
+    top = [m for m, c in counts.items() if c == max(counts.values())] if counts else list(metrics)
+    headline = min(top, key=lambda m: rank_score(scores[m]))
     hits = [p["within_10"] for p in lodo["predictions"]]
     cals = {pol: fit([p for p in pairs if p["policy"] == pol], headline) for pol in sorted({p["policy"] for p in pairs})}
     pooled = fit(pairs, headline)
