@@ -44,6 +44,11 @@ def segment_distance(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch
 class DiceExpert:
     """``act()`` returns a normalized action batch ``[num_envs, 7]`` for the env's current state."""
 
+    hold_opening = (0.6, 1.45)
+    """finger opening over the dice edge that counts as holding it: across two faces ~1.0, across a corner up to
+    sqrt 2 (= 1.41), and a corner grasp holds nine lifts in ten (docs/decisions.md); above it the expert opens and
+    rises to try again. At 1.2 it told a cloned policy to drop the corner grasps it had made"""
+
     def __init__(self, env, pre_height: float = 0.05, lift_to: float = 0.12, gain: float = 0.8,
                  max_step: float | None = None, look: bool = True, align_yaw: bool = True,
                  funnel: tuple[float, float] = (0.01, 0.03)):
@@ -81,8 +86,9 @@ class DiceExpert:
         above = grasp.clone()
         above[:, 2] = look[:, 2]
         dist = torch.linalg.norm(p - d, dim=1)
-        holding = (dist < size) & (opening < size * 1.2) & (opening > size * 0.6)
-        failed = opening < size * 0.6  # closed on nothing (or squeezed off the dice)
+        lo, hi = self.hold_opening
+        holding = (dist < size) & (opening < size * hi) & (opening > size * lo)
+        failed = opening < size * lo  # closed on nothing (or squeezed off the dice)
         if self.waypoint:  # a waypoint closes the gripper fully: part-closed and not holding is blocked (a distractor)
             failed |= ~holding & (opening < 0.07)
         low = (p[:, 2] - grasp[:, 2]) < 0.01  # the tcp's height: proprioception
