@@ -4,8 +4,9 @@ leave-one-domain-out, and the calibration that turns a log's gap into a predicte
 A pair is {policy, domain, gap: {metric: value}, success_rate, episodes}. Every gap metric grows with the gap, so a
 good one correlates negatively with success. The headline is chosen inside the leave-one-domain-out loop: for each
 domain, the metric that ranks best (``rank_score``: Pearson r pooled, Spearman rho within each policy, MMRV) on the
-*other* domains is picked and calibrated there, and predicts that domain's pairs; the headline is the metric picked in most folds. So the figures quoted for it
-(Pearson, MMRV on all pairs; the leave-one-out hits) were never used to pick it fold by fold.
+*other* domains is picked and calibrated there, and predicts that domain's pairs; the headline is the metric picked
+in most folds. So the figures quoted for it (Pearson, MMRV on all pairs; the leave-one-out hits) were never used to
+pick it fold by fold.
 
 Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval adds 1.96 residual standard
 deviations (and the binomial noise of the measured rates is part of those residuals). One per bundle (its own
@@ -160,7 +161,8 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 
 
 def _verdict(pairs: list[dict], metrics) -> tuple[str, dict, dict, dict]:
-    """(headline, its figures, the leave-one-domain-out predictions, its calibrations per policy and pooled)."""
+    """(headline, its figures, the leave-one-domain-out picks and predictions, dict(per_policy=its calibrations,
+    pooled=the pooled one, scores=every metric's scores))."""
     scores = {m: metric_scores(pairs, m) for m in metrics}
     lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
                                                                                                  predictions=[])
