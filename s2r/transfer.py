@@ -98,8 +98,9 @@ def log_size(cfg: TransferConfig) -> int:
     """The gap logs' frame size: --log-size, else the largest image any of the policies takes."""
     if cfg.log_size is not None:
         return cfg.log_size
-    return max(json.loads((Path(p) / "policy.json").read_text())["observation"]["image"]["height"]
-               for p in cfg.policies)
+    from s2r.deploy.bundle import check_bundle_files
+
+    return max(check_bundle_files(Path(p))["observation"]["image"]["height"] for p in cfg.policies)
 
 
 def gap_log(cfg: TransferConfig, domain: str, size: int) -> Path:
@@ -115,10 +116,6 @@ def gap_log(cfg: TransferConfig, domain: str, size: int) -> Path:
     return log
 
 
-def _log_pixels(log: Path) -> int:
-    return int(re.search(r"_(\d+)px\.mcap$", log.name).group(1))
-
-
 def gap_metrics(report: dict) -> dict:
     """The gap numbers of a one-topic replay report, by metric name (None where the report has none)."""
     from s2r.gap.calibration import gap_values
@@ -126,7 +123,7 @@ def gap_metrics(report: dict) -> dict:
     return gap_values(report["files"][0]["topics"][0]["gap"])
 
 
-def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Path) -> dict:
+def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Path, size: int) -> dict:
     """One (policy, domain): its gap through s2r replay and its success through s2r eval; written to pairs/."""
     from s2r.deploy.replay import ReplayConfig
     from s2r.deploy.replay import run as replay
@@ -150,7 +147,7 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     pair = dict(policy=pname, bundle=str(policy), domain=dname, domain_source=domain, gap=gap,
                 success_rate=ev["success_rate"], successes=int(sum(ev["successes"])), episodes=ev["episodes"],
                 success_ci95=ev["success_ci95"], seed=cfg.seed, log=str(log), log_episodes=cfg.log_episodes,
-                log_size=_log_pixels(log))
+                log_size=size)
     write_json(path, pair)
     return pair
 
@@ -171,7 +168,7 @@ def run(cfg: TransferConfig) -> dict:
     bar = tqdm(todo, desc="transfer", unit="pair")
     for policy, pname, domain in bar:
         bar.set_postfix(policy=pname, domain=_domain_name(domain))
-        pairs.append(run_pair(cfg, Path(policy), pname, domain, gap_log(cfg, domain, size)))
+        pairs.append(run_pair(cfg, Path(policy), pname, domain, gap_log(cfg, domain, size), size))
     result = summarize(pairs)
     result.update(config=dict(episodes=cfg.episodes, seed=cfg.seed, log_episodes=cfg.log_episodes,
                               log_seed=cfg.log_seed, log_size=size, domains=list(cfg.domains),
@@ -200,11 +197,19 @@ def _table(pairs: list[dict], result: dict) -> str:
         v = p["gap"].get(m)
         lines.append(f"{p['policy']:<24} {p['domain']:<18} {p['success_rate']:>8.2f} "
                      f"{'-' if v is None else format(v, '.4g'):>16}")
+    return "\n".join(lines + verdict_lines(result)[:1])
+
+
+def verdict_lines(result: dict) -> list[str]:
+    """transfer.json's verdict as the benchmark prints it: the headline's figures, then one line per metric."""
     h = result["headline"]
-    lines.append(f"headline {m}: Pearson r {h.get('pearson')}, MMRV {h.get('mmrv')} (policies ranked per domain, "
-                 f"SimplerEnv's) / {h.get('mmrv_pooled')} (all pairs), leave-one-domain-out within 10 points: "
-                 f"{h.get('lodo_within_10')}")
-    return "\n".join(lines)
+    lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
+             f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
+             f"leave-one-domain-out within 10 points {h['lodo_within_10']}"]
+    for m, s in result["metrics"].items():
+        lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "
+                     f"within (worst) {s['spearman_within_max']}")
+    return lines
 
 
 def plot_pairs(pairs: list[dict], result: dict, path: Path) -> None:
@@ -239,4 +244,4 @@ def plot_pairs(pairs: list[dict], result: dict, path: Path) -> None:
     savefig(fig, path)
 
 
-__all__ = ["TransferConfig", "run"]
+__all__ = ["TransferConfig", "run", "verdict_lines"]

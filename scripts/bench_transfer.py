@@ -22,6 +22,7 @@ sys.path.insert(0, str(ROOT))
 
 from s2r.io import write_json  # noqa: E402
 from s2r.randomizers.profiles import domain_names  # noqa: E402
+from s2r.transfer import verdict_lines  # noqa: E402
 
 
 def main() -> None:
@@ -41,20 +42,13 @@ def main() -> None:
     res = json.loads((args.out / "transfer.json").read_text())
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip()
-    h = res["headline"]
     summary = dict(command="s2r " + " ".join(cmd), commit=commit, date=time.strftime("%Y-%m-%d"),
-                   wall_min=(time.time() - t0) / 60, headline=h,
+                   wall_min=(time.time() - t0) / 60, headline=res["headline"],
                    metrics={m: {k: v for k, v in s.items()} for m, s in res["metrics"].items()},
                    pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")}
                           for p in res["pairs"]])
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
-    print(f"\n{len(res['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
-          f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
-          f"leave-one-domain-out within 10 points {h['lodo_within_10']}")
-    for m, s in res["metrics"].items():
-        print(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman within "
-              f"(worst) {s['spearman_within_max']}")
-
+    print("\n" + "\n".join(verdict_lines(res)))
 
 if __name__ == "__main__":
     main()

@@ -28,12 +28,9 @@ from s2r.io import write_json  # noqa: E402
 
 SHORT = ["--total-steps", "128", "--critic-warmup", "1", "--eval-episodes", "20", "--no-tensorboard",
          "--time-limit-min", "0"]
-POLICIES = {  # name -> s2r train flags
+POLICIES = {  # name -> s2r train flags (400-demo clones under none / light / full reached 0% in their own profile)
     "none_bc1200": ["--profile", "none", "--demo-episodes", "1200", "--bc-epochs", "20"],
     "light_bc1200": ["--profile", "light", "--demo-episodes", "1200", "--bc-epochs", "20"],
-    "none_bc400": ["--profile", "none", "--demo-episodes", "400", "--bc-epochs", "10"],
-    "light_bc400": ["--profile", "light", "--demo-episodes", "400", "--bc-epochs", "10"],
-    "full_bc200": ["--profile", "full", "--demo-episodes", "200", "--bc-epochs", "6"],
     "full_bc8": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "8"],
 }
 RECIPE_DEMOS = {"full_bc8"}

@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from s2r.gap.calibration import summarize  # noqa: E402
 from s2r.io import write_json  # noqa: E402
-from s2r.transfer import plot_pairs  # noqa: E402
+from s2r.transfer import plot_pairs, verdict_lines  # noqa: E402
 
 
 def main() -> None:
@@ -34,21 +34,12 @@ def main() -> None:
         plot_pairs(pairs, res, args.png)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip()
-    h = res["headline"]
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", dict(
         summarized_by="scripts/summarize_transfer.py", commit=commit, date=time.strftime("%Y-%m-%d"),
-        pairs_finished=len(pairs), headline=h, metrics=res["metrics"], lodo_predictions=res["lodo_predictions"],
+        pairs_finished=len(pairs), headline=res["headline"], metrics=res["metrics"],
+        lodo_predictions=res["lodo_predictions"],
         pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")} for p in pairs]))
-    print(f"{len(pairs)} pairs; headline {h['metric']}: Pearson r {h['pearson']:.3f}, MMRV {h['mmrv']:.3f} per "
-          f"domain (SimplerEnv's), {h['mmrv_pooled']:.3f} pooled, "
-          f"leave-one-domain-out within 10 points {h['lodo_within_10']:.2f}; Spearman within policy "
-          f"{ {k: (round(v, 2) if v is not None else None) for k, v in h['spearman_within'].items()} }")
-    for m, s in res["metrics"].items():
-        f = lambda v: "n/a" if v is None else f"{v:+.3f}"  # noqa: E731  (a metric no pair has)
-        print(f"  {m:<16} Pearson {f(s['pearson'])}  MMRV {f(s['mmrv'])} / {f(s['mmrv_pooled'])} pooled  "
-              f"Spearman within (worst) "
-              f"{s['spearman_within_max']}")
-
+    print("\n".join(verdict_lines(res)))
 
 if __name__ == "__main__":
     main()

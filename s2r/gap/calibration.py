@@ -160,9 +160,9 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 """metrics a log without the commanded actions still has (the open-loop ones compare the policy with them)"""
 
 
-def _verdict(pairs: list[dict], metrics) -> tuple[str, dict, dict, dict]:
-    """(headline, its figures, the leave-one-domain-out picks and predictions, dict(per_policy=its calibrations,
-    pooled=the pooled one, scores=every metric's scores))."""
+def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
+    """(the headline's figures, its metric under ``metric``; the leave-one-domain-out picks and predictions;
+    dict(per_policy=its calibrations, pooled=the pooled one, scores=every metric's scores))."""
     scores = {m: metric_scores(pairs, m) for m in metrics}
     lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
                                                                                                  predictions=[])
@@ -178,7 +178,7 @@ def _verdict(pairs: list[dict], metrics) -> tuple[str, dict, dict, dict]:
             cals[pol] = dict(pooled, note="pooled over every policy: too few pairs of its own")
     figures = dict(metric=headline, **scores[headline], lodo_picks=lodo["picks"],
                    lodo_within_10=float(np.mean(hits)) if hits else None)
-    return headline, figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
+    return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
 
 def summarize(pairs: list[dict], metrics=METRICS) -> dict:
@@ -188,16 +188,16 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     log-scale metrics in place."""
     for p in pairs:
         add_log_scale(p["gap"])
-    headline, figures, lodo, cal = _verdict(pairs, metrics)
+    figures, lodo, cal = _verdict(pairs, metrics)
+    cals, label_free = cal["per_policy"], None
     free = [m for m in metrics if m in LABEL_FREE]
-    fb = _verdict(pairs, free)[1:] if free and headline not in free else None
-    cals = cal["per_policy"]
-    if fb is not None:
-        fb_cals = fb[2]["per_policy"]
-        cals = {pol: dict(c, fallback=fb_cals.get(pol)) if c is not None else None for pol, c in cals.items()}
+    if free and figures["metric"] not in free:
+        fb_figures, fb_lodo, fb_cal = _verdict(pairs, free)
+        cals = {pol: dict(c, fallback=fb_cal["per_policy"].get(pol)) if c is not None else None
+                for pol, c in cals.items()}
+        label_free = dict(headline=fb_figures, lodo_predictions=fb_lodo["predictions"])
     return dict(pairs=pairs, metrics=cal["scores"], headline=figures, lodo_predictions=lodo["predictions"],
-                calibrations=cals, pooled_calibration=cal["pooled"],
-                label_free=dict(headline=fb[0], lodo_predictions=fb[1]["predictions"]) if fb else None)
+                calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free)
 
 
 __all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "MIN_SPREAD", "add_log_scale", "choose", "fit", "gap_values",
