@@ -36,15 +36,9 @@ sys.path.insert(0, str(ROOT))
 from s2r.config import SEEDS  # noqa: E402
 from s2r.evaluate import wilson_interval  # noqa: E402
 from s2r.io import write_json  # noqa: E402
+from provenance import git_commit  # noqa: E402
 
 ARMS = {"recipe": [], "dagger_only": ["--pg-coef", "0"]}
-
-
-def git_commit() -> str:
-    r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
-                           cwd=ROOT).stdout.strip()
-    return r.stdout.strip() + ("+dirty" if dirty else "")
 
 
 def train(run_dir: Path, seed: int, flags: list[str]) -> list[str]:

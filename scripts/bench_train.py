@@ -1,13 +1,15 @@
 """Env-steps/s of the whole training loop and of the rollouts alone, with K = 1 and 2 CPU workers, and stock
 ManiSkill PickCube-v1 rgb rollouts through the same vector env, in one run.
 
-    python scripts/bench_train.py [--updates 6]
+    python scripts/bench_train.py [--updates 6] [--out results/bench_train_DATE.json]
 
 "Rollouts alone" steps the workers with the scripted expert's actions, so its episodes have the training's
 shape (successes end them early: resets, and the randomizers' reconfiguration every 25 episodes, count as they
 do in training; random actions would run every episode to its time limit); "training loop" is s2r train's PPO
 loop (policy forward, rollout, GAE, update; evaluation excluded), from its metrics.csv. Both GraspDice-v1 in waypoint mode
-(the recipe's: one decision = one 0.5 s waypoint, 50 physics steps) at 64x64 rgb under the full profile.
+(the recipe's: one decision = one 0.5 s waypoint, 50 physics steps) at 64x64 rgb under the full profile, with
+the default episode length (EnvConfig.max_episode_steps decisions). The loop's figure averages its fine-tuning
+updates (the critic's warm-up updates, which fit the critic alone, come first and are not counted).
 """
 
 from __future__ import annotations
@@ -15,12 +17,15 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from provenance import git_commit
 
 
 def rollout_sps(make_venv, steps: int, expert: bool = False) -> float:
@@ -43,7 +48,6 @@ def rollout_sps(make_venv, steps: int, expert: bool = False) -> float:
 
 
 def _pickcube_env():
-    import os
 
     os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
     import mani_skill.envs  # noqa: F401
@@ -63,10 +67,12 @@ def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float]:
     from s2r.train.loop import run
 
     d = tmp / f"k{k}"
-    run(TrainConfig(run_dir=d, num_envs=k, total_steps=64 * k * updates, demo_episodes=4, bc_epochs=1,
-                    eval_episodes=2, eval_every=10_000, checkpoint_every=10_000, tensorboard=False))
-    rows = [r for r in csv.DictReader(open(d / "metrics.csv")) if r["sps"]]
-    rows = rows[1:] or rows  # the first update warms up
+    cfg = TrainConfig(run_dir=d, num_envs=k, demo_episodes=4, bc_epochs=1, eval_episodes=2, eval_every=10_000,
+                      checkpoint_every=10_000, tensorboard=False)
+    cfg.total_steps = cfg.num_steps * k * (cfg.critic_warmup + updates)
+    run(cfg)
+    rows = [r for r in csv.DictReader(open(d / "metrics.csv")) if r["sps"] and r["critic_warmup"] == "0"]
+    rows = rows[1:] or rows  # the first fine-tuning update warms up
     return float(np.mean([float(r["sps"]) for r in rows])), float(np.mean([float(r["rollout_sps"]) for r in rows]))
 
 
@@ -77,6 +83,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--updates", type=int, default=6)
     ap.add_argument("--steps", type=int, default=400, help="vector steps of the rollouts alone (>= 2 reconfigurations)")
+    ap.add_argument("--out", type=Path, default=None, help="write the figures, command and commit as JSON here")
     args = ap.parse_args()
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -91,6 +98,12 @@ def main() -> None:
                   f"{ro_random:.1f}) | training loop {loop:6.1f} steps/s ({loop / ro:.0%} of rollouts alone; rollouts "
                   f"inside it {loop_rollout:.1f}) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
     print(json.dumps(res))
+    if args.out:
+        from s2r.io import write_json
+
+        write_json(args.out, {"command": " ".join(["python", *sys.argv]), "commit": git_commit(),
+                              "decisions_per_episode": EnvConfig().max_episode_steps, "machine": f"{os.cpu_count()} CPU cores",
+                              "date": time.strftime("%Y-%m-%d"), "results": res})
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 from s2r.io import write_json  # noqa: E402
 from s2r.randomizers.profiles import domain_names  # noqa: E402
 from s2r.transfer import verdict_lines  # noqa: E402
+from provenance import git_commit  # noqa: E402
 
 
 def main() -> None:
@@ -40,8 +41,7 @@ def main() -> None:
     t0 = time.time()
     subprocess.run([sys.executable, "-m", "s2r", *cmd], check=True, cwd=ROOT)
     res = json.loads((args.out / "transfer.json").read_text())
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=ROOT).stdout.strip()
+    commit = git_commit()
     summary = dict(command="s2r " + " ".join(cmd), commit=commit, date=time.strftime("%Y-%m-%d"),
                    wall_min=(time.time() - t0) / 60, headline=res["headline"],
                    metrics={m: {k: v for k, v in s.items()} for m, s in res["metrics"].items()},

@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from provenance import git_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,8 +65,7 @@ def main() -> None:
         default = case(args.policy, args.episodes, 10, args.repeats, Path(d))
         print("every episode filmed (--video-episodes 0):")
         every = case(args.policy, 20, 0, args.repeats, Path(d))
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                            text=True).stdout.strip()
+    commit = git_commit()
     out = dict(command="python scripts/bench_video.py " + " ".join(sys.argv[1:]), commit=commit,
                date=str(datetime.date.today()), machine="2 CPU cores, lavapipe", default_video=default,
                every_episode=every)

@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT))
 from s2r.config import SEEDS  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.video import write_gif  # noqa: E402
+from provenance import git_commit  # noqa: E402
 
 BUNDLE = ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"
 
@@ -65,8 +66,7 @@ def main() -> None:
     s2r("eval", "--policy", str(tmp / "bundle"), "--episodes", str(args.episodes), "--seed", str(SEEDS.test.start),
         "--out", str(tmp / "eval.json"), "--video", str(tmp / "video"), "--video-episodes", "10")
     ev = json.loads((tmp / "eval.json").read_text())
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=ROOT).stdout.strip()
+    commit = git_commit()
     cfg = json.loads((run / "config.json").read_text())
     train_cmd = train_command(cfg)
     write_json(tmp / "bundle" / "provenance.json", dict(

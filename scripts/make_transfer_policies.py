@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from s2r.io import write_json  # noqa: E402
+from provenance import git_commit  # noqa: E402
 
 SHORT = ["--total-steps", "128", "--critic-warmup", "1", "--eval-episodes", "20", "--no-tensorboard",
          "--time-limit-min", "0"]
@@ -36,10 +37,6 @@ POLICIES = {  # name -> s2r train flags (400-demo clones under none / light / fu
 RECIPE_DEMOS = {"full_bc8"}
 """cloned from the --recipe-run's own demos.npz (the default recipe's 2,500 demos, linked), for 8 epochs of its 20
 (4 epochs: 0% under full, not kept)"""
-
-
-def git_commit() -> str:
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
 
 
 def s2r(*args: str) -> None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ sys.path.insert(0, str(ROOT))
 from s2r.gap.calibration import summarize  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.transfer import plot_pairs, verdict_lines  # noqa: E402
+from provenance import git_commit  # noqa: E402
 
 
 def main() -> None:
@@ -32,8 +32,7 @@ def main() -> None:
     plot_pairs(pairs, res, args.out / "transfer.png")
     if args.png:
         plot_pairs(pairs, res, args.png)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=ROOT).stdout.strip()
+    commit = git_commit()
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", dict(
         summarized_by="scripts/summarize_transfer.py", commit=commit, date=time.strftime("%Y-%m-%d"),
         pairs_finished=len(pairs), headline=res["headline"], metrics=res["metrics"],
