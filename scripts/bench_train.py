@@ -48,7 +48,6 @@ def rollout_sps(make_venv, steps: int, expert: bool = False) -> float:
 
 
 def _pickcube_env():
-
     os.environ.setdefault("XDG_RUNTIME_DIR", f"/tmp/xdg-runtime-{os.getuid()}")
     import mani_skill.envs  # noqa: F401
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
