@@ -6,7 +6,8 @@ ManiSkill PickCube-v1 rgb rollouts through the same vector env, in one run.
 "Rollouts alone" steps the workers with the scripted expert's actions, so its episodes have the training's
 shape (successes end them early: resets, and the randomizers' reconfiguration every 25 episodes, count as they
 do in training; random actions would run every episode to its time limit); "training loop" is s2r train's PPO
-loop (policy forward, rollout, GAE, update; evaluation excluded), from its metrics.csv. Both GraspDice-v1 in waypoint mode
+loop (policy forward, rollout, GAE, update; evaluation excluded), from its metrics.csv, fine-tuning a small
+clone (100 demos, 5 BC epochs) as the recipe fine-tunes its own. Both GraspDice-v1 in waypoint mode
 (the recipe's: one decision = one 0.5 s waypoint, 50 physics steps) at 64x64 rgb under the full profile, with
 the default episode length (EnvConfig.max_episode_steps decisions). The loop's figure averages its fine-tuning
 updates (the critic's warm-up updates, which fit the critic alone, come first and are not counted).
@@ -61,18 +62,23 @@ def pickcube_venv(k: int):
                                      autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
 
-def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float]:
+def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float, float]:
     from s2r.train.config import TrainConfig
     from s2r.train.loop import run
 
     d = tmp / f"k{k}"
-    cfg = TrainConfig(run_dir=d, num_envs=k, demo_episodes=4, bc_epochs=1, eval_episodes=2, eval_every=10_000,
+    # a small clone first, so that the fine-tuning updates behave as the recipe's do: from a cloned policy the BC
+    # term moves the mean past target_kl and most updates stop after their first epoch (81% of the seed-0 recipe's);
+    # an untrained policy ran all its epochs, 3x the recipe's update work
+    cfg = TrainConfig(run_dir=d, num_envs=k, demo_episodes=100, bc_epochs=5, eval_episodes=2, eval_every=10_000,
                       checkpoint_every=10_000, tensorboard=False)
     cfg.total_steps = cfg.num_steps * k * (cfg.critic_warmup + updates)
     run(cfg)
     rows = [r for r in csv.DictReader(open(d / "metrics.csv")) if r["sps"] and r["critic_warmup"] == "0"]
     rows = rows[1:] or rows  # the first fine-tuning update warms up
-    return float(np.mean([float(r["sps"]) for r in rows])), float(np.mean([float(r["rollout_sps"]) for r in rows]))
+    kl_stops = float(np.mean([float(r["approx_kl"]) > cfg.target_kl for r in rows]))
+    return (float(np.mean([float(r["sps"]) for r in rows])), float(np.mean([float(r["rollout_sps"]) for r in rows])),
+            kl_stops)
 
 
 def main() -> None:
@@ -89,13 +95,14 @@ def main() -> None:
         for k in (1, 2):
             ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps, expert=True)
             ro_random = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps // 4)
-            loop, loop_rollout = training_sps(k, args.updates, Path(tmp))
+            loop, loop_rollout, kl_stops = training_sps(k, args.updates, Path(tmp))
             pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 8)
             res[k] = dict(rollout_only=ro, rollout_only_random_actions=ro_random, training_loop=loop,
-                          rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro, pickcube_rollout=pc)
+                          rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro, pickcube_rollout=pc,
+                          updates_stopped_at_target_kl=kl_stops)
             print(f"K={k}: rollouts alone {ro:6.1f} steps/s (random actions, every episode to its limit: "
                   f"{ro_random:.1f}) | training loop {loop:6.1f} steps/s ({loop / ro:.0%} of rollouts alone; rollouts "
-                  f"inside it {loop_rollout:.1f}) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
+                  f"inside it {loop_rollout:.1f}; {kl_stops:.0%} of its updates stopped at target_kl) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
     print(json.dumps(res))
     if args.out:
         from s2r.io import write_json
