@@ -102,14 +102,16 @@ def main() -> None:
                           updates_stopped_at_target_kl=kl_stops)
             print(f"K={k}: rollouts alone {ro:6.1f} steps/s (random actions, every episode to its limit: "
                   f"{ro_random:.1f}) | training loop {loop:6.1f} steps/s ({loop / ro:.0%} of rollouts alone; rollouts "
-                  f"inside it {loop_rollout:.1f}; {kl_stops:.0%} of its updates stopped at target_kl) | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
+                  f"inside it {loop_rollout:.1f}; {kl_stops:.0%} of its updates stopped at target_kl) | PickCube-v1 rgb "
+                  f"rollouts {pc:6.1f} steps/s", flush=True)
     print(json.dumps(res))
     if args.out:
         from s2r.io import write_json
 
         write_json(args.out, {"command": " ".join(["python", *sys.argv]), "commit": git_commit(),
-                              "decisions_per_episode": EnvConfig().max_episode_steps, "machine": f"{os.cpu_count()} CPU cores",
-                              "date": time.strftime("%Y-%m-%d"), "results": res})
+                              "decisions_per_episode": EnvConfig().max_episode_steps,
+                              "machine": f"{os.cpu_count()} CPU cores", "date": time.strftime("%Y-%m-%d"),
+                              "results": res})
 
 
 if __name__ == "__main__":

@@ -1,0 +1,104 @@
+"""How well can a policy that reads one frame do under `full`, if it perceives the dice perfectly? The expert runs
+twice on the test seeds: as it is (the dice's true pose), and seeing the dice through the episode's randomized
+camera mount as if the mount were the nominal one (where a perfect perceiver of the image, unaware of the mount's
+offset, would place it). The second is the ceiling of the expert's strategy for a single-frame vision policy: the
+mount's offset does not show in a frame that shows no part of the robot.
+
+    python scripts/perception_ceiling.py [--episodes 300] [--out results/perception_ceiling_DATE.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import sapien
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.config import SEEDS, EnvConfig  # noqa: E402
+from s2r.envs import make_env  # noqa: E402
+from s2r.envs.wrappers import TrainObs  # noqa: E402
+from s2r.evaluate import wilson_interval  # noqa: E402
+from s2r.io import write_json  # noqa: E402
+from s2r.progress import tqdm  # noqa: E402
+from s2r.tasks import DiceExpert  # noqa: E402
+from s2r.tasks.kinova_gen3 import OPTICAL_TO_SAPIEN  # noqa: E402
+from provenance import git_commit  # noqa: E402
+
+
+class SeenThroughMount:
+    """The unwrapped env as the expert reads it, but its dice where the nominal camera model puts what the
+    randomized camera sees: p' = T_nominal T_actual^-1 p (one CPU env; the dice's orientation as it is)."""
+
+    def __init__(self, env):
+        self.__dict__["_env"] = env
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+    @property
+    def dice(self):
+        env = self._env
+        link = env.agent.camera_link.pose
+        t_link = sapien.Pose(link.p[0].cpu().numpy(), link.q[0].cpu().numpy())
+        camera = env.scene.sensors["hand_camera"].camera._render_cameras[0]
+        actual, nominal = t_link * camera.get_local_pose(), t_link * OPTICAL_TO_SAPIEN
+        real = env.dice.pose
+        p = (nominal * actual.inv() * sapien.Pose(real.p[0].cpu().numpy())).p
+        return types.SimpleNamespace(pose=types.SimpleNamespace(p=torch.as_tensor(p, dtype=real.p.dtype)[None],
+                                                                q=real.q))
+
+
+def run(episodes: int, seen: bool) -> dict:
+    env = TrainObs(make_env(EnvConfig()))
+    expert = DiceExpert(env)
+    if seen:
+        expert.env = SeenThroughMount(env.unwrapped)
+    wins, offsets = 0, []
+    for k in tqdm(range(episodes), desc="seen through the mount" if seen else "true pose", unit="ep"):
+        env.reset(seed=SEEDS.test.start + k)
+        info = {}
+        for _ in range(EnvConfig().max_episode_steps):
+            if seen:
+                offsets.append(float(np.linalg.norm((expert.env.dice.pose.p - env.unwrapped.dice.pose.p)[0, :2])))
+            _, _, term, trunc, info = env.step(expert.act()[0].cpu().numpy())
+            if term or trunc:
+                break
+        wins += bool(info.get("success", False))
+    env.close()
+    out = dict(successes=wins, episodes=episodes, success_rate=wins / episodes, ci95=wilson_interval(wins, episodes))
+    if offsets:
+        out.update(perceived_offset_mm_median=1000 * float(np.median(offsets)),
+                   perceived_offset_mm_p90=1000 * float(np.percentile(offsets, 90)))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=300)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    res = dict(true_pose=run(args.episodes, False), seen_through_mount=run(args.episodes, True))
+    for k, r in res.items():
+        mm = r.get("perceived_offset_mm_median")
+        extra = f", the dice perceived {mm:.1f} mm off (median)" if mm is not None else ""
+        print(f"{k}: {r['successes']}/{r['episodes']} = {r['success_rate']:.1%} "
+              f"({r['ci95'][0]:.1%} - {r['ci95'][1]:.1%}){extra}")
+    if args.out:
+        write_json(args.out, dict(command="python scripts/perception_ceiling.py " + " ".join(sys.argv[1:]),
+                                  commit=git_commit(), date=time.strftime("%Y-%m-%d"),
+                                  machine=f"{os.cpu_count()} CPU cores", profile="full", seeds=f"{SEEDS.test.start}+",
+                                  **res))
+
+
+if __name__ == "__main__":
+    main()
