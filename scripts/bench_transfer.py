@@ -50,5 +50,6 @@ def main() -> None:
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
     print("\n" + "\n".join(verdict_lines(res)))
 
+
 if __name__ == "__main__":
     main()

@@ -29,7 +29,6 @@ from s2r.envs.wrappers import TrainObs  # noqa: E402
 from s2r.evaluate import wilson_interval  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.progress import tqdm  # noqa: E402
-from s2r.tasks import DiceExpert  # noqa: E402
 from s2r.tasks.kinova_gen3 import OPTICAL_TO_SAPIEN  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
@@ -58,18 +57,16 @@ class SeenThroughMount:
 
 
 def run(episodes: int, seen: bool) -> dict:
-    env = TrainObs(make_env(EnvConfig()))
-    expert = DiceExpert(env)
+    env = TrainObs(make_env(EnvConfig()))  # its obs["expert"] is the expert's action, from what it reads
     if seen:
-        expert.env = SeenThroughMount(env.unwrapped)
+        env.expert.env = SeenThroughMount(env.unwrapped)
     wins, offsets = 0, []
     for k in tqdm(range(episodes), desc="seen through the mount" if seen else "true pose", unit="ep"):
-        env.reset(seed=SEEDS.test.start + k)
-        info = {}
+        obs, info = env.reset(seed=SEEDS.test.start + k)
         for _ in range(EnvConfig().max_episode_steps):
             if seen:
-                offsets.append(float(np.linalg.norm((expert.env.dice.pose.p - env.unwrapped.dice.pose.p)[0, :2])))
-            _, _, term, trunc, info = env.step(expert.act()[0].cpu().numpy())
+                offsets.append(float(np.linalg.norm((env.expert.env.dice.pose.p - env.unwrapped.dice.pose.p)[0, :2])))
+            obs, _, term, trunc, info = env.step(obs["expert"])
             if term or trunc:
                 break
         wins += bool(info.get("success", False))

@@ -40,5 +40,6 @@ def main() -> None:
         pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")} for p in pairs]))
     print("\n".join(verdict_lines(res)))
 
+
 if __name__ == "__main__":
     main()
