@@ -2,9 +2,11 @@
 twice on the test seeds: as it is (the dice's true pose), and seeing the dice through the episode's randomized
 camera mount as if the mount were the nominal one (where a perfect perceiver of the image, unaware of the mount's
 offset, would place it). The second is the ceiling of the expert's strategy for a single-frame vision policy: the
-mount's offset does not show in a frame that shows no part of the robot.
+mount's offset does not show in a frame that shows no part of the robot. ``--split`` also runs the perceiver that
+knows the mount's rotation (its translation unknown) and the one that knows its translation (its rotation
+unknown): which part of the offset costs the grasps.
 
-    python scripts/perception_ceiling.py [--episodes 300] [--out results/perception_ceiling_DATE.json]
+    python scripts/perception_ceiling.py [--episodes 300] [--split] [--out results/perception_ceiling_DATE.json]
 """
 
 from __future__ import annotations
@@ -35,10 +37,12 @@ from provenance import git_commit  # noqa: E402
 
 class SeenThroughMount:
     """The unwrapped env as the expert reads it, but its dice where the nominal camera model puts what the
-    randomized camera sees: p' = T_nominal T_actual^-1 p (one CPU env; the dice's orientation as it is)."""
+    randomized camera sees: p' = T_nominal T_actual^-1 p (one CPU env; the dice's orientation as it is). ``knows``
+    "rotation" or "translation": the perceiver's camera model holds that part of the episode's mount offset."""
 
-    def __init__(self, env):
+    def __init__(self, env, knows: str = "nothing"):
         self.__dict__["_env"] = env
+        self.__dict__["_knows"] = knows
 
     def __getattr__(self, name):
         return getattr(self._env, name)
@@ -49,19 +53,24 @@ class SeenThroughMount:
         link = env.agent.camera_link.pose
         t_link = sapien.Pose(link.p[0].cpu().numpy(), link.q[0].cpu().numpy())
         camera = env.scene.sensors["hand_camera"].camera._render_cameras[0]
-        actual, nominal = t_link * camera.get_local_pose(), t_link * OPTICAL_TO_SAPIEN
+        local = camera.get_local_pose()
+        offset = local * OPTICAL_TO_SAPIEN.inv()  # the randomizer composes its offset before the nominal mount
+        known = dict(rotation=sapien.Pose(q=offset.q), translation=sapien.Pose(p=offset.p)).get(self._knows,
+                                                                                                 sapien.Pose())
+        actual, nominal = t_link * local, t_link * known * OPTICAL_TO_SAPIEN
         real = env.dice.pose
         p = (nominal * actual.inv() * sapien.Pose(real.p[0].cpu().numpy())).p
         return types.SimpleNamespace(pose=types.SimpleNamespace(p=torch.as_tensor(p, dtype=real.p.dtype)[None],
                                                                 q=real.q))
 
 
-def run(episodes: int, seen: bool) -> dict:
+def run(episodes: int, seen: bool, knows: str = "nothing") -> dict:
     env = TrainObs(make_env(EnvConfig()))  # its obs["expert"] is the expert's action, from what it reads
     if seen:
-        env.expert.env = SeenThroughMount(env.unwrapped)
+        env.expert.env = SeenThroughMount(env.unwrapped, knows)
     wins, offsets = 0, []
-    for k in tqdm(range(episodes), desc="seen through the mount" if seen else "true pose", unit="ep"):
+    desc = ("seen through the mount" + (f", its {knows} known" if knows != "nothing" else "")) if seen else "true pose"
+    for k in tqdm(range(episodes), desc=desc, unit="ep"):
         obs, info = env.reset(seed=SEEDS.test.start + k)
         for _ in range(EnvConfig().max_episode_steps):
             if seen:
@@ -81,10 +90,15 @@ def run(episodes: int, seen: bool) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=300)
+    ap.add_argument("--split", action="store_true", help="also the perceivers that know the mount's rotation or "
+                                                         "its translation")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
     res = dict(true_pose=run(args.episodes, False), seen_through_mount=run(args.episodes, True))
+    if args.split:
+        res.update(seen_rotation_known=run(args.episodes, True, "rotation"),
+                   seen_translation_known=run(args.episodes, True, "translation"))
     for k, r in res.items():
         mm = r.get("perceived_offset_mm_median")
         extra = f", the dice perceived {mm:.1f} mm off (median)" if mm is not None else ""
