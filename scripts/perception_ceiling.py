@@ -2,11 +2,11 @@
 twice on the test seeds: as it is (the dice's true pose), and seeing the dice through the episode's randomized
 camera mount as if the mount were the nominal one (where a perfect perceiver of the image, unaware of the mount's
 offset, would place it). The second is the ceiling of the expert's strategy for a single-frame vision policy: the
-mount's offset does not show in a frame that shows no part of the robot. ``--split`` also runs the perceiver that
-knows the mount's rotation (its translation unknown) and the one that knows its translation (its rotation
-unknown): which part of the offset costs the grasps.
+mount's offset does not show in a frame that shows no part of the robot. Two more perceivers split the offset:
+one knows the mount's rotation (its translation unknown), one its translation (its rotation unknown): which part
+of the offset costs the grasps.
 
-    python scripts/perception_ceiling.py [--episodes 300] [--split] [--out results/perception_ceiling_DATE.json]
+    python scripts/perception_ceiling.py [--episodes 300] [--perceivers NAME ...] [--out results/...json]
 """
 
 from __future__ import annotations
@@ -87,18 +87,20 @@ def run(episodes: int, seen: bool, knows: str = "nothing") -> dict:
     return out
 
 
+# name -> (sees the dice through the mount, what of the mount's offset its camera model holds)
+PERCEIVERS = dict(true_pose=(False, "nothing"), seen_through_mount=(True, "nothing"),
+                  seen_rotation_known=(True, "rotation"), seen_translation_known=(True, "translation"))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=300)
-    ap.add_argument("--split", action="store_true", help="also the perceivers that know the mount's rotation or "
-                                                         "its translation")
+    ap.add_argument("--perceivers", nargs="+", choices=list(PERCEIVERS), default=["true_pose", "seen_through_mount"],
+                    help="which experts to run (the split: seen_rotation_known seen_translation_known)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    res = dict(true_pose=run(args.episodes, False), seen_through_mount=run(args.episodes, True))
-    if args.split:
-        res.update(seen_rotation_known=run(args.episodes, True, "rotation"),
-                   seen_translation_known=run(args.episodes, True, "translation"))
+    res = {k: run(args.episodes, *PERCEIVERS[k]) for k in args.perceivers}
     for k, r in res.items():
         mm = r.get("perceived_offset_mm_median")
         extra = f", the dice perceived {mm:.1f} mm off (median)" if mm is not None else ""
