@@ -86,7 +86,9 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on
     bar = tqdm(total=episodes, desc=desc, unit="ep", disable=None if desc else True)
     for first in range(0, episodes, n):
         k = min(n, episodes - first)
-        obs, _ = envs.reset(seed=[seed + first + i for i in range(n)])
+        # each evaluated episode in a scene built for it, as `s2r eval` of that seed alone builds one: the physics
+        # engine keeps contact state across episodes that no reset clears (~0.16 s an episode)
+        obs, _ = envs.reset(seed=[seed + first + i for i in range(n)], options=dict(reconfigure=True))
         ret, length, running = np.zeros(n), np.zeros(n, int), np.arange(n) < k
         ok = np.zeros(n, bool)
         while running.any():

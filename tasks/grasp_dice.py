@@ -122,7 +122,8 @@ class GraspDiceEnv(BaseEnv):
     def reset(self, seed=None, options=None):
         """A seeded reset starts episode (seed, 0); the seedless resets after it (a vector env's auto-resets) are
         (seed, 1), (seed, 2), ... The scene (dice edge, distractor shapes) is a function of that key alone (see
-        scene_key), so an episode is the same whatever ran before it, whatever the worker count or order."""
+        scene_key), so an episode's samples are the same whatever ran before it, whatever the worker count or order.
+        (The physics engine's contact state is not: an evaluation builds each episode's scene afresh, s2r.evaluate.)"""
         self._seeded_reset = seed is not None
         if seed is not None:
             self.episode_anchor, self.episode_index = int(np.atleast_1d(seed)[0]), 0
@@ -349,7 +350,8 @@ class GraspDiceEnv(BaseEnv):
         return ahead & (p[:, 1].abs() <= tan_x * x) & (p[:, 2].abs() <= tan_y * x)
 
     def evaluate(self):
-        is_grasped = self.agent.is_grasping(self.dice)
+        # no step since the reset: the contact buffer still holds the last episode's final step
+        is_grasped = self.agent.is_grasping(self.dice) & (self.elapsed_steps > 0).to(self.device)
         lift = self.dice.pose.p[:, 2] - self.dice_start_z.to(self.device)
         lifted = lift >= self.lift_height
         # "grasp air": the fingers closed to less than half the dice without holding it

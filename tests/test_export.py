@@ -107,10 +107,11 @@ def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_e
     a, b, alone = runs["checkpoint"], runs["bundle"], runs["alone"]
     assert a["successes"] == b["successes"] and a["lengths"] == b["lengths"]
     assert np.allclose(a["returns"], b["returns"], atol=1e-4)
-    # the same episode: same scene and start, same outcome; the return to the simulator's float noise (the
-    # policy sees each worker's observation alone, so no batch rounding), where another dice differs at 1e-2
+    # the same episode bit for bit: each evaluated episode gets a scene of its own, as the one run alone does (the
+    # physics engine's contact state from a worker's earlier episodes had moved returns by 1e-7 and flipped 1 grasp
+    # in 10), and the policy sees each worker's observation alone (no batch rounding)
     assert alone["successes"] == [a["successes"][k]] and alone["lengths"] == [a["lengths"][k]]
-    assert alone["returns"][0] == pytest.approx(a["returns"][k], rel=1e-4)
+    assert alone["returns"][0] == a["returns"][k]
     others = [r for i, r in enumerate(a["returns"]) if i != k]
     assert max(abs(r - a["returns"][k]) for r in others) > 1e-2  # episodes differ: the check means something
     # the videos: 10 frames per simulated second, rendered inside the waypoints (1 + 5 per 0.5 s decision); in

@@ -220,7 +220,9 @@ def test_expert_succeeds(mode, steps):
     expert = DiceExpert(env)
     wins = 0
     for seed in range(n):
-        env.reset(seed=seed)
+        _, info = env.reset(seed=seed)
+        # a reset after a grasp: no step since, so the last episode's contacts must not count as a grasp
+        assert not bool(info["is_grasped"][0]) and not bool(info["success"][0])
         for _ in range(steps):
             _, _, term, trunc, info = env.step(expert.act())
             if bool(term or trunc):
