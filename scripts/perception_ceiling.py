@@ -71,7 +71,8 @@ def run(episodes: int, seen: bool, knows: str = "nothing") -> dict:
     wins, offsets = 0, []
     desc = ("seen through the mount" + (f", its {knows} known" if knows != "nothing" else "")) if seen else "true pose"
     for k in tqdm(range(episodes), desc=desc, unit="ep"):
-        obs, info = env.reset(seed=SEEDS.test.start + k)
+        # a scene built for each episode, as `s2r eval` does (s2r.evaluate: contact state leaks across episodes)
+        obs, info = env.reset(seed=SEEDS.test.start + k, options=dict(reconfigure=True))
         for _ in range(EnvConfig().max_episode_steps):
             if seen:
                 offsets.append(float(np.linalg.norm((env.expert.env.dice.pose.p - env.unwrapped.dice.pose.p)[0, :2])))
