@@ -108,34 +108,6 @@ def test_behaviour_cloning_lowers_action_error_on_demos(tmp_path):
     assert fit_critic(agent, demos, cfg) > 0.8
 
 
-def test_the_bc_term_on_features_from_one_shared_encoder_pass_equals_its_own_pass():
-    """minibatch_loss sends the rollout's and the BC batch's images through the encoder as one batch (cheaper):
-    the BC term, its value and its gradients, must be what a separate pass gives."""
-    from s2r import contract
-    from s2r.models import ModelConfig, build_agent, image_input
-    from s2r.train.losses import bc_loss
-
-    torch.manual_seed(0)
-    agent = build_agent(ModelConfig(), 64, False)
-
-    def batch(n):
-        return dict(rgb=torch.randint(0, 256, (n, 64, 64, 3), dtype=torch.uint8),
-                    state=torch.randn(n, len(contract.STATE)), priv=torch.randn(n, len(contract.PRIV)),
-                    expert=torch.rand(n, len(contract.ACTION)) * 2 - 1, visible=torch.rand(n) > 0.3)
-
-    rollout, bc = batch(6), batch(3)
-    grads = []
-    for shared in (False, True):
-        agent.zero_grad()
-        feat = agent.features(torch.cat([image_input(rollout), image_input(bc)]))[6:] if shared else None
-        loss = bc_loss(agent, bc, 1.0, feat)
-        loss.backward()
-        grads.append((loss.item(), [p.grad.clone() for p in agent.encoder.parameters()]))
-    assert grads[0][0] == pytest.approx(grads[1][0], rel=1e-5)
-    for a, b in zip(grads[0][1], grads[1][1]):
-        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
-
-
 def test_discounted_returns_against_hand_computed_values():
     from s2r.train.rollout import discounted_returns
 

@@ -80,12 +80,8 @@ def aux_loss(agent: ActorCritic, feat: torch.Tensor, priv: torch.Tensor, state: 
     return (err * m).sum() / m.sum().clamp(min=1)
 
 
-def bc_loss(agent: ActorCritic, batch: dict[str, torch.Tensor], aux_coef: float = 0.0,
-            feat: torch.Tensor | None = None) -> torch.Tensor:
-    """The actor's mean (and the auxiliary head) regressed onto the expert's labels; ``feat``: the batch's
-    encoder features when the caller already has them."""
-    if feat is None:
-        feat = agent.features(image_input(batch))
+def bc_loss(agent: ActorCritic, batch: dict[str, torch.Tensor], aux_coef: float = 0.0) -> torch.Tensor:
+    feat = agent.features(image_input(batch))
     loss = F.mse_loss(agent.actor_mean(feat, batch["state"]), batch["expert"].clamp(-1, 1))
     if not aux_coef:
         return loss
@@ -163,11 +159,7 @@ class Weights:
 
 def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfig, w: Weights):
     """PPO's loss on one minibatch of the rollout, plus BC on demos and relabelled visits, aux and context."""
-    # the rollout's and the BC batch's images through the encoder as one batch: its convolutions' backward is most
-    # of an update's time, and one batch of 96 costs ~20% less than batches of 64 and 32
-    n = len(mb["state"])
-    both = agent.features(torch.cat([image_input(mb), image_input(bc_batch)]))
-    feat, bc_feat = both[:n], both[n:]
+    feat = agent.features(image_input(mb))
     dist = agent.dist(feat, mb["state"])
     logratio = dist.log_prob(mb["actions"]).sum(1) - mb["logprobs"]
     ratio = logratio.clamp(max=20.0).exp()  # finite: a capped branch's zero gradient times inf would be NaN
@@ -184,7 +176,7 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
                         cfg.clip_coef if cfg.clip_vloss else None)
     ent = dist.entropy().sum(1).mean()
     # BC: demos always; visited states relabelled by the expert (and teacher steps) if asked
-    bc = bc_loss(agent, bc_batch, cfg.aux_coef, bc_feat)
+    bc = bc_loss(agent, bc_batch, cfg.aux_coef)
     mean = agent.actor_mean(feat, mb["state"])
     if cfg.relabel:
         bc = bc + F.mse_loss(mean, mb["expert"].clamp(-1, 1))
