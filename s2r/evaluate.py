@@ -75,6 +75,12 @@ def bundle_policy(bundle):
     return act
 
 
+FRESH_SCENE = dict(reconfigure=True)
+"""reset options for an evaluated episode: a scene built for it, as `s2r eval` of that seed alone builds one. The
+physics engine keeps contact state across a worker's episodes that no reset clears (returns moved by 1e-7, one
+grasp in ten flipped); ~0.16 s an episode"""
+
+
 def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on_step=None, on_reel=None) -> dict:
     """Episode k on seed ``seed + k``, deterministic actions: rounds of one episode per worker. ``on_step(obs,
     reward, term, trunc, info, running)``, if given, sees every step (the trainer's critic probe); ``on_reel(k,
@@ -86,9 +92,7 @@ def evaluate(policy, envs, episodes: int, seed: int, desc: str | None = None, on
     bar = tqdm(total=episodes, desc=desc, unit="ep", disable=None if desc else True)
     for first in range(0, episodes, n):
         k = min(n, episodes - first)
-        # each evaluated episode in a scene built for it, as `s2r eval` of that seed alone builds one: the physics
-        # engine keeps contact state across episodes that no reset clears (~0.16 s an episode)
-        obs, _ = envs.reset(seed=[seed + first + i for i in range(n)], options=dict(reconfigure=True))
+        obs, _ = envs.reset(seed=[seed + first + i for i in range(n)], options=FRESH_SCENE)
         ret, length, running = np.zeros(n), np.zeros(n, int), np.arange(n) < k
         ok = np.zeros(n, bool)
         while running.any():

@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 from s2r.config import SEEDS, EnvConfig  # noqa: E402
 from s2r.envs import make_env  # noqa: E402
 from s2r.envs.wrappers import TrainObs  # noqa: E402
-from s2r.evaluate import wilson_interval  # noqa: E402
+from s2r.evaluate import FRESH_SCENE, wilson_interval  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.progress import tqdm  # noqa: E402
 from s2r.tasks.kinova_gen3 import OPTICAL_TO_SAPIEN  # noqa: E402
@@ -71,8 +71,7 @@ def run(episodes: int, seen: bool, knows: str = "nothing") -> dict:
     wins, offsets = 0, []
     desc = ("seen through the mount" + (f", its {knows} known" if knows != "nothing" else "")) if seen else "true pose"
     for k in tqdm(range(episodes), desc=desc, unit="ep"):
-        # a scene built for each episode, as `s2r eval` does (s2r.evaluate: contact state leaks across episodes)
-        obs, info = env.reset(seed=SEEDS.test.start + k, options=dict(reconfigure=True))
+        obs, info = env.reset(seed=SEEDS.test.start + k, options=FRESH_SCENE)  # as s2r eval's episodes
         for _ in range(EnvConfig().max_episode_steps):
             if seen:
                 offsets.append(float(np.linalg.norm((env.expert.env.dice.pose.p - env.unwrapped.dice.pose.p)[0, :2])))

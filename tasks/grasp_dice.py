@@ -351,7 +351,7 @@ class GraspDiceEnv(BaseEnv):
 
     def evaluate(self):
         # no step since the reset: the contact buffer still holds the last episode's final step
-        is_grasped = self.agent.is_grasping(self.dice) & (self.elapsed_steps > 0).to(self.device)
+        is_grasped = self.agent.is_grasping(self.dice) & (self.elapsed_steps > 0)
         lift = self.dice.pose.p[:, 2] - self.dice_start_z.to(self.device)
         lifted = lift >= self.lift_height
         # "grasp air": the fingers closed to less than half the dice without holding it
