@@ -1,8 +1,9 @@
-"""The learning benchmark: the default recipe's success on 300 test seeds, and (--compare) its DAgger-only ablation.
+"""The learning benchmark: the default recipe's success on 300 test seeds, and (--compare) its pg_coef=0 ablation.
 
     python scripts/bench_learning.py                                  # the default recipe, training seed 0
     python scripts/bench_learning.py --compare --seeds 0 1            # recipe and pg_coef=0, two training seeds
-    python scripts/bench_learning.py --compare --arm dagger_only --seeds 1   # one arm of one seed (resumable)
+    python scripts/bench_learning.py --compare --arm pg_off --seeds 1        # one arm of one seed (resumable)
+    python scripts/bench_learning.py --arm relabel --arm dagger_only       # the recipe as it was on 2026-12-17 (DAgger)
     python scripts/bench_learning.py --tag short --compare -- --init-from runs/x/checkpoints/bc.pt --time-limit-min 20
 
 Each (arm, seed) is one `s2r train` run in ``--runs/<tag>_<arm>_s<seed>``: trained (or resumed with --resume when
@@ -38,7 +39,11 @@ from s2r.evaluate import wilson_interval  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
-ARMS = {"recipe": [], "dagger_only": ["--pg-coef", "0"]}
+# the ablation of --compare is the second arm; relabel and dagger_only are the recipe of 2026-12-17 (its "recipe"
+# and "dagger_only" arms then: DAgger's relabelled visits were on by default) and its ablation
+ARMS = {"recipe": [], "pg_off": ["--pg-coef", "0"], "relabel": ["--relabel"],
+        "dagger_only": ["--relabel", "--pg-coef", "0"]}
+ABLATIONS = {"recipe": "pg_off", "relabel": "dagger_only"}
 
 
 def train(run_dir: Path, seed: int, flags: list[str]) -> list[str]:
@@ -207,7 +212,7 @@ def main() -> None:
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
     argv = argv[:argv.index("--")] if "--" in argv else argv
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--compare", action="store_true", help="also the pg_coef=0 (DAgger-only) ablation")
+    ap.add_argument("--compare", action="store_true", help="also the pg_coef=0 ablation (arm pg_off)")
     ap.add_argument("--arm", choices=list(ARMS), action="append", help="only these arms (default: every arm asked)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--episodes", type=int, default=300, help="test episodes per arm (300: +-3 points at 90%%)")
@@ -220,7 +225,7 @@ def main() -> None:
                     help="the ablation collects its own demos and clones again instead of sharing the recipe arm's")
     args = ap.parse_args(argv)
     args.train_args = extra
-    arms = args.arm or (list(ARMS) if args.compare else ["recipe"])
+    arms = args.arm or (["recipe", "pg_off"] if args.compare else ["recipe"])
     results = [run_arm(args, arm, seed) for seed in args.seeds for arm in arms]
     for r in results:
         f, t = r["phases"], r["test"]
@@ -237,8 +242,9 @@ def main() -> None:
                   f"({c['failed_inside']} of them failed inside)")
     by = {(r["arm"], r["seed"]): r["test"]["success_rate"] for r in results}
     for seed in args.seeds:
-        if ("recipe", seed) in by and ("dagger_only", seed) in by:
-            print(f"seed {seed}: recipe - dagger_only = {100 * (by['recipe', seed] - by['dagger_only', seed]):+.1f} points")
+        for arm, ablation in ABLATIONS.items():
+            if (arm, seed) in by and (ablation, seed) in by:
+                print(f"seed {seed}: {arm} - {ablation} = {100 * (by[arm, seed] - by[ablation, seed]):+.1f} points")
     plot(results, args.runs, args.tag, args.out)
     print(json.dumps(dict(results=[{k: r[k] for k in ("arm", "seed", "test", "phases")} for r in results])))
 

@@ -14,7 +14,8 @@ import torch
 from conftest import ROOT, run_cli
 from s2r.train.losses import clipped_surrogate, compute_gae
 
-TINY = ["--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--demo-chunk", "1", "--bc-epochs", "1", "--critic-warmup", "1",
+# --relabel: the aggregate set's files are part of what a resumed run must rebuild (the recipe runs without them)
+TINY = ["--relabel", "--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--demo-chunk", "1", "--bc-epochs", "1", "--critic-warmup", "1",
         "--eval-episodes", "2", "--eval-every", "2", "--checkpoint-every", "1", "--no-tensorboard"]
 
 

@@ -58,11 +58,16 @@ class TrainConfig:
     bc_coef: float = 1.0
     """weight of the BC term during PPO at its start; decays linearly to bc_coef_final"""
     bc_coef_final: float = 0.5
-    relabel: bool = True
-    """also clone the expert's action on the states the policy visits (DAgger-style; the labels are free in sim)"""
+    relabel: bool = False
+    """also clone the expert's action on the states the policy visits (DAgger; the labels are free in sim). Off in
+    the recipe: the expert's labels come from the dice's true pose, which the policy's camera cannot see through
+    the randomized mount, and on both training seeds fine-tuning with them ended below the same fine-tuning
+    without them (by 2.7 and 5.0 points on 300 test seeds) and below the clone it started from
+    (docs/decisions.md, 2026-12-17)"""
     dagger_buffer: int = 60_000
-    """visited states (expert-relabelled) kept for the BC term beside the demos: DAgger's aggregate data set, so
-    each state the policy reached keeps teaching it, not only during its own update (0: the current rollout only)"""
+    """with --relabel: visited states (expert-relabelled) kept for the BC term beside the demos, DAgger's aggregate
+    data set, so each state the policy reached keeps teaching it, not only during its own update (0: the current
+    rollout only)"""
     disturbance_prob: float = 0.2
     """teacher interventions: per episode, the expert acts with this probability (BC term only, not PPO); they
     keep successful grasps in the rollouts while the vision policy is still poor (DAgger's beta)"""
@@ -90,8 +95,8 @@ class TrainConfig:
     pg_gate: float = 0.5
     """the surrogate counts (weight pg_coef) only while the critic's explained variance over the last
     pg_gate_window rollouts is at least this: a critic that cannot fit values gives noise for advantages (the
-    seed's failure); until then the updates are BC on demos and relabelled visits (DAgger) and value regression
-    (0: always on)"""
+    seed's failure); until then the updates are BC on demos (and teacher steps; relabelled visits with --relabel)
+    and value regression (0: always on)"""
     pg_gate_window: int = 10
     """rollouts whose returns and values the gate's explained variance pools. One rollout holds ~10 episodes, and
     their ratio swings with which of them failed (0.17-0.60 on one critic, and low whenever all succeed: little
@@ -107,9 +112,9 @@ class TrainConfig:
     explained variance can pass pg_gate when fine-tuning begins instead of the surrogate waiting on a critic that
     starts from nothing"""
     gated_rollouts: Literal["sample", "mean"] = "mean"
-    """how the learner acts in the rollouts while the surrogate is gated off (the updates are then DAgger): sample
-    (PPO's exploration noise) or mean (the deterministic action evaluation uses, so the expert labels the states
-    the policy itself reaches)"""
+    """how the learner acts in the rollouts while the surrogate is gated off: sample (PPO's exploration noise) or
+    mean (the deterministic action evaluation uses: the critic learns the values of the policy that is evaluated,
+    and with --relabel the expert labels the states that policy itself reaches)"""
     clip_coef: float = 0.2
     dual_clip: Optional[float] = 3.0
     """for a negative advantage the surrogate's loss stops at -dual_clip A (dual-clip PPO, Ye et al. 2020): with a

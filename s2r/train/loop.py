@@ -6,7 +6,8 @@ Read top to bottom, like CleanRL's ppo_continuous_action.py; every hyper-paramet
      (warm_start.py).
   3. PPO fine-tunes (losses.py): GAE, clipped surrogate, clipped value loss, entropy bonus, advantage
      normalization, gradient clipping, learning-rate annealing, target-KL early stop; an asymmetric critic that
-     also sees privileged state; a BC term on demos and on visited states relabelled by the expert (dagger.py).
+     also sees privileged state; a BC term on demos and teacher steps (with --relabel also on visited states
+     relabelled by the expert, DAgger: dagger.py).
   4. Held-out evaluation, atomic checkpoints (every N updates, best, last; checkpoint.py), metrics.csv and
      TensorBoard (logger.py).
 """
@@ -148,7 +149,7 @@ def train_update(cfg: TrainConfig, ln: Learner, envs, rollout: Rollout, dagger: 
     advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.dones,
                                       bootstrap_value(ln.agent, next_obs), next_done, cfg.gamma, cfg.gae_lambda)
 
-    # ---- PPO update, with the BC term on demos and on the aggregate set of relabelled visits
+    # ---- PPO update, with the BC term on demos (and, with --relabel, the aggregate set of relabelled visits)
     batch = rollout.flat(advantages, returns)
     dagger.add(update, batch)
     g = torch.Generator().manual_seed(cfg.seed * 100_003 + update)
