@@ -15,8 +15,9 @@ from conftest import ROOT, run_cli
 from s2r.train.losses import clipped_surrogate, compute_gae
 
 # --relabel: the aggregate set's files are part of what a resumed run must rebuild (the recipe runs without them)
-TINY = ["--relabel", "--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4", "--demo-chunk", "1", "--bc-epochs", "1", "--critic-warmup", "1",
-        "--eval-episodes", "2", "--eval-every", "2", "--checkpoint-every", "1", "--no-tensorboard"]
+TINY = ["--relabel", "--total-steps", "96", "--num-envs", "2", "--num-steps", "16", "--demo-episodes", "4",
+        "--demo-chunk", "1", "--bc-epochs", "1", "--critic-warmup", "1", "--eval-episodes", "2", "--eval-every", "2",
+        "--checkpoint-every", "1", "--no-tensorboard"]
 
 
 def test_gae_against_hand_computed_values():
@@ -258,3 +259,36 @@ def test_a_checkpoint_from_before_time_left_loads_and_its_critic_computes_what_i
     other[:, -1] = 0.3  # another time_left: the loaded critic does not read it yet
     assert torch.equal(fresh.value(feat, state, priv), fresh.value(feat, state, other))
     assert torch.equal(fresh.actor_mean(feat, state), agent.actor_mean(feat, state))
+
+
+def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_with_relabel(tmp_path):
+    from s2r import contract
+    from s2r.models import build_agent
+    from s2r.train.config import TrainConfig
+    from s2r.train.losses import Weights, minibatch_loss
+
+    torch.manual_seed(0)
+    n, na = 8, len(contract.ACTION)
+    agent = build_agent(TrainConfig(run_dir=tmp_path).model, 64, False)
+    mb = dict(rgb=torch.randint(0, 256, (n, 64, 64, 3), dtype=torch.uint8), state=torch.randn(n, len(contract.STATE)),
+              priv=torch.randn(n, len(contract.PRIV)), expert=torch.rand(n, na) * 2 - 1,
+              visible=torch.ones(n, dtype=torch.bool), actions=torch.zeros(n, na), logprobs=torch.zeros(n),
+              advantages=torch.randn(n), returns=torch.randn(n), values=torch.zeros(n),
+              learner=torch.tensor([True] * 6 + [False] * 2))
+    demo = {k: mb[k] for k in ("rgb", "state", "priv", "expert", "visible")}
+    w = Weights(pg=0.0, bc=1.0, lr=1e-4)
+
+    def bc(relabel: bool, rows: slice) -> float:
+        cfg = TrainConfig(run_dir=tmp_path, relabel=relabel)
+        moved = dict(mb, expert=mb["expert"].clone())
+        moved["expert"][rows] = -moved["expert"][rows]  # other labels on these rows only
+        with torch.no_grad():
+            return [minibatch_loss(agent, x, demo, cfg, w)[1]["bc_loss"].item() for x in (mb, moved)]
+
+    assert TrainConfig(run_dir=tmp_path).relabel is False  # the recipe: no relabelled visits
+    same, moved = bc(False, slice(0, 6))
+    assert same == pytest.approx(moved, abs=1e-7)  # the learner's own steps: their labels do not count
+    same, moved = bc(False, slice(6, 8))
+    assert abs(same - moved) > 1e-3  # the teacher's steps: cloned
+    same, moved = bc(True, slice(0, 6))
+    assert abs(same - moved) > 1e-3  # --relabel: the learner's visits cloned too (DAgger)
