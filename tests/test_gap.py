@@ -67,3 +67,25 @@ def test_open_loop_agreement_counts_misses_by_hand():
     assert ole["miss_fraction"] == pytest.approx(0.5)
     # the per-dimension error is in normalized units: dx's errors 0.006 and 0.03 over 0.15, gripper's 2 over 1
     assert ole["per_dim"][0] == pytest.approx((0.04 + 0.2) / 4) and ole["per_dim"][-1] == pytest.approx(0.5)
+    # the slide: frame 1 keeps the gripper open and the log closes it at frame 2; it erred 1 cm, within tolerance
+    assert ole["slide_frames"] == 1
+    assert ole["slide_error_m"] == pytest.approx(0.01) and ole["slide_miss_fraction"] == 0.0
+
+
+def test_slide_frames_are_the_open_commands_before_a_close():
+    from s2r.gap.metrics import open_loop_agreement, slide_frames
+
+    # two logged episodes back to back: open open close | open close close (retries: close, open, close)
+    g = np.array([1, 1, -1, 1, -1, -1, 1, -1])
+    assert slide_frames(g).tolist() == [False, True, False, True, False, False, True, False]
+    scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
+    logged = np.zeros((8, 7))
+    logged[:, -1] = g
+    policy = logged.copy()
+    policy[0, 0] = 0.05  # far off at the approach: not a slide frame
+    policy[3, 1] = 0.02  # 2 cm off on a slide: a slide miss
+    ole = open_loop_agreement(policy, logged, scale)
+    assert ole["slide_error_m"] == pytest.approx(0.02 / 3) and ole["slide_miss_fraction"] == pytest.approx(1 / 3)
+    assert ole["miss_fraction"] == pytest.approx(2 / 8)
+    no_close = open_loop_agreement(policy[:2], logged[:2], scale)  # a log that never closes has no slide
+    assert no_close["slide_frames"] == 0 and no_close["slide_error_m"] is None

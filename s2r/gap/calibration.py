@@ -26,12 +26,13 @@ MIN_SPREAD = 0.10
 """a policy whose successes over the domains span less than this has no order to rank (at 100 episodes a pair,
 10 points are ~2 standard errors of a rate): its within-policy Spearman rho is left undefined, not noise"""
 
-LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error")
+LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error", "slide_error")
 """metrics that also compete on a log10 scale (``log_<name>``): a policy that fails a domain outright errs by 10x
 what a working one does (a tcp 18 cm off against 2), and success, bounded at 0, is nearer linear in the log"""
 
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
-           "gripper_disagreement", "miss_fraction") + tuple(f"log_{m}" for m in LOG_SCALE)
+           "gripper_disagreement", "miss_fraction", "slide_error", "slide_miss_fraction") + tuple(f"log_{m}" for m in
+                                                                                              LOG_SCALE)
 
 
 def gap_values(gap: dict) -> dict:
@@ -40,7 +41,8 @@ def gap_values(gap: dict) -> dict:
     v = dict(frechet=gap.get("frechet"), kid=gap.get("kid"), ood=ood.get("mean"),
              ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
              open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
-             gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"))
+             gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"),
+             slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"))
     return add_log_scale(v)
 
 

@@ -108,14 +108,30 @@ MISS_TOLERANCE_M = 0.01
 
 def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarray,
                         tolerance_m: float = MISS_TOLERANCE_M) -> dict:
-    """Policy vs logged actions on the same frames, both in physical units (m, rad, gripper command) with the
-    contract's action layout (ee.dx..drz, gripper): per-dimension mean error over the action scale, the tcp
-    position error (m), the gripper decisions' disagreement and the miss fraction."""
+    """Policy vs logged actions on the same frames (in time order), both in physical units (m, rad, gripper
+    command) with the contract's action layout (ee.dx..drz, gripper): per-dimension mean error over the action
+    scale, the tcp position error (m), the gripper decisions' disagreement and the miss fraction; and the same
+    position error and miss fraction on the *slide* frames alone (``slide_*``, None where the log has none)."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
+    miss = (pos > tolerance_m) | grip
+    slide = slide_frames(logged[:, -1])
     return dict(per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
-                gripper_disagreement=float(grip.mean()), miss_fraction=float(((pos > tolerance_m) | grip).mean()))
+                gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
+                slide_frames=int(slide.sum()), slide_error_m=float(pos[slide].mean()) if slide.any() else None,
+                slide_miss_fraction=float(miss[slide].mean()) if slide.any() else None)
+
+
+def slide_frames(gripper: np.ndarray) -> np.ndarray:
+    """The frames whose logged command keeps the gripper open while the next one closes it: the waypoint that
+    puts the open fingers around the dice, the decision a grasp stands or falls by. Far from the dice an error
+    of centimetres is corrected by the decisions after it; this one's is not (a close across the fingers'
+    axis more than ~1.4 cm off misses: docs/decisions.md, 2026-12-17 night)."""
+    g = np.asarray(gripper)
+    out = np.zeros(len(g), bool)
+    out[:-1] = (g[:-1] > 0) & (g[1:] < 0)
+    return out
 
 
 def feature_gap(real: np.ndarray, ref: dict) -> dict:
