@@ -278,7 +278,7 @@ def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_wi
     demo = {k: mb[k] for k in ("rgb", "state", "priv", "expert", "visible")}
     w = Weights(pg=0.0, bc=1.0, lr=1e-4)
 
-    def bc(relabel: bool, rows: slice) -> float:
+    def bc(relabel: bool, rows: slice) -> list[float]:
         cfg = TrainConfig(run_dir=tmp_path, relabel=relabel)
         moved = dict(mb, expert=mb["expert"].clone())
         moved["expert"][rows] = -moved["expert"][rows]  # other labels on these rows only

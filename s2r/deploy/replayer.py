@@ -362,8 +362,8 @@ class Replayer:
         ole = open_loop_agreement(A[near], L, self.scale)
         return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
-                        f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: the frames whose "
-                        "logged command keeps the gripper open and the next one closes it"}
+                        f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "
+                        "the frames whose logged command keeps the gripper open and the next one closes it"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure

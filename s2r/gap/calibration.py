@@ -31,8 +31,8 @@ LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error", "slide_error
 what a working one does (a tcp 18 cm off against 2), and success, bounded at 0, is nearer linear in the log"""
 
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
-           "gripper_disagreement", "miss_fraction", "slide_error", "slide_miss_fraction") + tuple(f"log_{m}" for m in
-                                                                                              LOG_SCALE)
+           "gripper_disagreement", "miss_fraction", "slide_error", "slide_miss_fraction",
+           *(f"log_{m}" for m in LOG_SCALE))
 
 
 def gap_values(gap: dict) -> dict:

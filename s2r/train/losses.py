@@ -158,7 +158,8 @@ class Weights:
 
 
 def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfig, w: Weights):
-    """PPO's loss on one minibatch of the rollout, plus BC on demos and relabelled visits, aux and context."""
+    """PPO's loss on one minibatch of the rollout, plus BC on demos and teacher steps (with relabel, on every
+    visited state), aux and context."""
     feat = agent.features(image_input(mb))
     dist = agent.dist(feat, mb["state"])
     logratio = dist.log_prob(mb["actions"]).sum(1) - mb["logprobs"]
@@ -175,7 +176,7 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
     v_loss = value_loss(agent.value(feat, mb["state"], mb["priv"]), mb["values"], mb["returns"],
                         cfg.clip_coef if cfg.clip_vloss else None)
     ent = dist.entropy().sum(1).mean()
-    # BC: demos always; visited states relabelled by the expert (and teacher steps) if asked
+    # BC: demos and the teacher's steps always; with relabel every visited state, labelled by the expert (DAgger)
     bc = bc_loss(agent, bc_batch, cfg.aux_coef)
     mean = agent.actor_mean(feat, mb["state"])
     if cfg.relabel:
