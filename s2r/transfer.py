@@ -205,7 +205,8 @@ def verdict_lines(result: dict) -> list[str]:
     h = result["headline"]
     lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
              f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
-             f"leave-one-domain-out within 10 points {h['lodo_within_10']}"]
+             f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "
+             f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made)"]
     for m, s in result["metrics"].items():
         lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "
                      f"within (worst) {s['spearman_within_max']}")

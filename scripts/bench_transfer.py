@@ -31,8 +31,9 @@ def main() -> None:
     ap.add_argument("--bundles", type=Path, nargs="+", required=True)
     ap.add_argument("--domains", nargs="+", default=domain_names())
     ap.add_argument("--episodes", type=int, default=100)
-    # 40 expert episodes (~250 frames) a domain: s2r transfer's 8 (~45 frames) leave the gap metrics too noisy
-    ap.add_argument("--log-episodes", type=int, default=40)
+    # 100 expert episodes (~615 frames, ~100 of them slide frames) a domain: s2r transfer's 8 leave the gap
+    # metrics too noisy, and the first 40 of these ranked worse than all 100 (docs/decisions.md, 2026-12-17 evening)
+    ap.add_argument("--log-episodes", type=int, default=100)
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer")
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d"))
     args = ap.parse_args()

@@ -26,6 +26,19 @@ def test_calibration_fits_a_line_predicts_inside_its_range_and_refuses_outside()
     assert fit(pairs[:2], "frechet") is None  # two points: no line with a residual
 
 
+def test_the_interval_is_the_lines_prediction_interval_wider_at_the_range_edge():
+    # gaps 0..3, successes 0.9 - 0.2 g with residuals +-0.05: s = sqrt(4 * 0.05^2 / (4 - 2)) = 0.0707
+    pairs = [pair("a", f"d{i}", 0.9 - 0.2 * g + r, frechet=g)
+             for i, (g, r) in enumerate(zip([0.0, 1.0, 2.0, 3.0], [0.05, -0.05, -0.05, 0.05]))]
+    cal = fit(pairs, "frechet")
+    assert cal["residual_std"] == pytest.approx(np.sqrt(0.01 / 2)) and cal["gap_sxx"] == pytest.approx(5.0)
+    centre, edge = predict(cal, 1.5), predict(cal, 3.0)
+    # at the mean: sqrt(1 + 1/4); at the edge, 1.5 from it: sqrt(1 + 1/4 + 1.5^2 / 5)
+    half = lambda p: (p["interval95"][1] - p["interval95"][0]) / 2  # noqa: E731
+    assert half(centre) == pytest.approx(1.96 * np.sqrt(0.005) * np.sqrt(1.25))
+    assert half(edge) == pytest.approx(1.96 * np.sqrt(0.005) * np.sqrt(1.25 + 2.25 / 5))
+
+
 def test_mmrv_ranks_the_policies_of_each_domain_as_simplerenv_and_pooled_across_domains():
     pairs = [pair("a", "d0", 0.9, g=0.1), pair("b", "d0", 0.7, g=0.2),
              pair("a", "d1", 0.4, g=0.5), pair("b", "d1", 0.6, g=0.15)]
@@ -37,6 +50,17 @@ def test_mmrv_ranks_the_policies_of_each_domain_as_simplerenv_and_pooled_across_
     # a policy failing everywhere (0-2%) has no order of domains to rank: its rho is undefined, not noise
     flat = pairs + [pair("c", "d0", 0.02, g=0.9), pair("c", "d1", 0.0, g=0.8)]
     assert summarize(flat, metrics=("g",))["metrics"]["g"]["spearman_within"]["c"] is None
+
+
+def test_a_policy_has_an_order_of_domains_only_beyond_binomial_noise():
+    from s2r.gap.calibration import has_order
+
+    rates = lambda *s: [pair("a", f"d{i}", x / 100) for i, x in enumerate(s)]  # noqa: E731  (100 episodes each)
+    # 30 vs 70 of 100: expected 50 each, chi2 = 4 * 20^2 / 50 = 32 (p ~ 1e-8); 16 points over six domains at
+    # ~55% (chi2 7.8 on 5 dof, p 0.17) is what one rate spreads to
+    assert has_order(rates(30, 70)) and not has_order(rates(50, 50))
+    assert not has_order(rates(49, 58, 55, 64, 65, 54)) and has_order(rates(49, 58, 55, 64, 65, 54, 30))
+    assert not has_order(rates(0, 0, 0)) and not has_order(rates(100, 100))
 
 
 def test_a_log_without_commanded_actions_is_predicted_from_the_label_free_fallback():
@@ -85,6 +109,7 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
     assert all(p["within_10"] for p in inside)
     assert all(p["predicted"] is None and "outside" in p["note"] for p in lodo["predictions"] if p not in inside)
     assert res["headline"]["mmrv"] == 0.0 and res["headline"]["lodo_within_10"] == pytest.approx(8 / 12)
+    assert res["headline"]["lodo_refused"] == 4 and res["headline"]["lodo_within_10_of_predicted"] == 1.0
     assert set(res["calibrations"]) == {"weak", "strong"}
 
 

@@ -8,8 +8,10 @@ domain, the metric that ranks best (``rank_score``: Pearson r pooled, Spearman r
 in most folds. So the figures quoted for it (Pearson, MMRV on all pairs; the leave-one-out hits) were never used to
 pick it fold by fold.
 
-Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval adds 1.96 residual standard
-deviations (and the binomial noise of the measured rates is part of those residuals). One per bundle (its own
+Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval is the line's 95% prediction
+interval, 1.96 residual standard deviations widened by the gap's distance from the calibrated gaps' mean (a point
+near the range's edge is predicted from a line less sure there; the binomial noise of the measured rates is part of
+the residuals). One per bundle (its own
 pairs: a policy's robustness is its own), and a pooled one over every bundle, which a bundle without its own
 table can borrow; outside the calibrated range of the gap, no number is extrapolated.
 """
@@ -22,9 +24,23 @@ import numpy as np
 
 from .validation import mmrv, pearson, spearman
 
-MIN_SPREAD = 0.10
-"""a policy whose successes over the domains span less than this has no order to rank (at 100 episodes a pair,
-10 points are ~2 standard errors of a rate): its within-policy Spearman rho is left undefined, not noise"""
+ORDER_P = 0.05
+"""a policy has an order of domains to rank only where its successes differ between domains by more than binomial
+noise: a chi-square test of one success rate for all its domains rejects at this level. Otherwise its
+within-policy Spearman rho is left undefined, not noise (6 domains at ~55% drawn from one rate span 13 points on
+average at 100 episodes a pair, so a fixed spread threshold of 10 points let noise through)"""
+
+
+def has_order(pairs: list[dict]) -> bool:
+    """Whether one policy's successes over these domains differ by more than binomial noise (ORDER_P)."""
+    from scipy.stats import chi2_contingency
+
+    wins = np.array([round(p["success_rate"] * p["episodes"]) for p in pairs], float)
+    n = np.array([p["episodes"] for p in pairs], float)
+    if len(pairs) < 2 or wins.sum() == 0 or wins.sum() == n.sum():
+        return False  # every episode failed (or succeeded) everywhere: one rate, nothing to order
+    return bool(chi2_contingency(np.stack([wins, n - wins]), correction=False)[1] < ORDER_P)
+
 
 LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error", "slide_error")
 """metrics that also compete on a log10 scale (``log_<name>``): a policy that fails a domain outright errs by 10x
@@ -80,15 +96,15 @@ def _num(x: float) -> float | None:
 
 
 def metric_scores(pairs: list[dict], metric: str) -> dict:
-    """Pearson r (pooled), Spearman rho within each policy (None where its successes span < MIN_SPREAD), and MMRV
+    """Pearson r (pooled), Spearman rho within each policy (None where it has no order to rank: has_order), and MMRV
     (proxy = -gap) two ways: SimplerEnv's, over the policies of one domain (its evaluation setting) and averaged
     over the domains with two or more policies (``mmrv``, per domain in ``mmrv_per_domain``), and over every pair
     at once (``mmrv_pooled``: stricter, a pair of one domain against a pair of another counts too)."""
     x, y, keep = _xy(pairs, metric)
     within = {}
     for pol in sorted({p["policy"] for p in keep}):
-        xs, ys, _ = _xy([p for p in keep if p["policy"] == pol], metric)
-        within[pol] = _num(spearman(xs, ys)) if len(ys) and np.ptp(ys) >= MIN_SPREAD else None
+        xs, ys, mine = _xy([p for p in keep if p["policy"] == pol], metric)
+        within[pol] = _num(spearman(xs, ys)) if has_order(mine) else None
     per_domain = {}
     for dom in sorted({p["domain"] for p in keep}):
         xs, ys, _ = _xy([p for p in keep if p["domain"] == dom], metric)
@@ -109,7 +125,8 @@ def fit(pairs: list[dict], metric: str) -> dict | None:
     b, a = np.polyfit(x, y, 1)
     resid = y - np.clip(a + b * x, 0, 1)
     return dict(metric=metric, intercept=float(a), slope=float(b), residual_std=float(resid.std(ddof=2)),
-                gap_range=[float(x.min()), float(x.max())], pairs=int(len(x)))
+                gap_range=[float(x.min()), float(x.max())], pairs=int(len(x)), gap_mean=float(x.mean()),
+                gap_sxx=float(((x - x.mean()) ** 2).sum()))
 
 
 def predict(cal: dict, gap: float | None) -> dict:
@@ -122,9 +139,17 @@ def predict(cal: dict, gap: float | None) -> dict:
         return dict(predicted_success=None, note=f"{cal['metric']} {gap:.4g} lies outside the calibrated range "
                     f"[{lo:.4g}, {hi:.4g}]: not extrapolated")
     s = float(np.clip(cal["intercept"] + cal["slope"] * gap, 0, 1))
-    half = 1.96 * cal["residual_std"]
+    half = 1.96 * cal["residual_std"] * _leverage(cal, gap)
     return dict(predicted_success=s, interval95=[max(0.0, s - half), min(1.0, s + half)], metric=cal["metric"],
                 gap=float(gap), note=None)
+
+
+def _leverage(cal: dict, gap: float) -> float:
+    """The prediction interval's widening at ``gap``: sqrt(1 + 1/n + (gap - mean)^2 / Sxx) (1 for a calibration
+    written before it kept the mean and Sxx)."""
+    if "gap_sxx" not in cal or not cal["gap_sxx"]:
+        return 1.0
+    return float(np.sqrt(1 + 1 / cal["pairs"] + (gap - cal["gap_mean"]) ** 2 / cal["gap_sxx"]))
 
 
 def rank_score(scores: dict) -> float:
@@ -178,8 +203,13 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
     for pol, c in cals.items():
         if c is None and pooled is not None:
             cals[pol] = dict(pooled, note="pooled over every policy: too few pairs of its own")
+    made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
+    # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
+    # lodo_within_10; how many there were, and how the predictions that were made fared, beside it
     figures = dict(metric=headline, **scores[headline], lodo_picks=lodo["picks"],
-                   lodo_within_10=float(np.mean(hits)) if hits else None)
+                   lodo_within_10=float(np.mean(hits)) if hits else None,
+                   lodo_refused=int(len(hits) - len(made)),
+                   lodo_within_10_of_predicted=float(np.mean(made)) if made else None)
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
 
@@ -202,5 +232,6 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
                 calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free)
 
 
-__all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "MIN_SPREAD", "add_log_scale", "choose", "fit", "gap_values",
-           "leave_one_domain_out", "metric_scores", "predict", "predicted_success", "rank_score", "summarize"]
+__all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "fit", "gap_values",
+           "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success", "rank_score",
+           "summarize"]
