@@ -79,6 +79,23 @@ def test_a_log_without_commanded_actions_is_predicted_from_the_label_free_fallba
     assert without["predicted_success"] == pytest.approx(cal["fallback"]["intercept"] + 2.0 * cal["fallback"]["slope"])
 
 
+def test_the_fallback_refuses_a_log_that_another_label_free_metric_shows_unlike_every_domain():
+    from s2r.gap.calibration import predicted_success
+
+    pairs = [pair("a", f"d{i}", 0.9 - 0.2 * i, open_loop_error=0.05 + 0.01 * i, frechet=1.0 + i, ood=0.4 + 0.1 * i)
+             for i in range(4)]
+    cal = summarize(pairs, metrics=("open_loop_error", "frechet", "ood"))["calibrations"]["a"]
+    assert cal["fallback"]["envelope"] == {"frechet": [1.0, 4.0], "ood": [0.4, pytest.approx(0.7)]}
+    no_actions = dict(open_loop_error=dict(note="no logged action topic"))
+    inside = predicted_success(cal, dict(no_actions, frechet=2.0, ood=dict(mean=0.5)))
+    assert inside["predicted_success"] == pytest.approx(0.7, abs=1e-6)
+    # the fallback's own metric may be in range: a log far from every calibrated domain by the other is refused
+    fb = cal["fallback"]["metric"]
+    odd = dict(no_actions, frechet=2.0 if fb == "frechet" else 40.0, ood=dict(mean=0.5 if fb == "ood" else 9.0))
+    out = predicted_success(cal, odd)
+    assert out["predicted_success"] is None and "looks unlike all of them" in out["note"]
+
+
 def test_the_headline_rule_weighs_ranking_within_each_policy_beside_pooled_pearson():
     from s2r.gap.calibration import rank_score
 

@@ -72,17 +72,39 @@ def add_log_scale(values: dict) -> dict:
 
 def predicted_success(calibration: dict | None, gap: dict) -> dict:
     """What a replay reports for one topic: the bundle's calibration applied to its gap, or why there is none. A
-    log without the commanded actions has no open-loop metric: then the calibration's label-free fallback."""
+    log without the commanded actions has no open-loop metric: then the calibration's label-free fallback, made
+    only where every label-free metric lies in the range of the calibrated domains (``envelope``): one image
+    statistic inside its range says little about a log that another shows unlike all of them."""
     if calibration is None:
         return dict(predicted_success=None, note="this bundle has no calibration.json: run `s2r transfer` with it")
     values = gap_values(gap)
     fb = calibration.get("fallback")
     if values.get(calibration["metric"]) is None and fb is not None:
-        out = predict(fb, values.get(fb["metric"]))
         why = (f"no {calibration['metric']} for this log (it needs the commanded actions): predicted from "
                f"{fb['metric']}, the best metric without them")
+        out = _outside_envelope(fb, values) or predict(fb, values.get(fb["metric"]))
         return dict(out, note=why + (f"; {out['note']}" if out.get("note") else ""))
     return predict(calibration, values.get(calibration["metric"]))
+
+
+def _outside_envelope(cal: dict, values: dict) -> dict | None:
+    """A refusal where one of the calibration's envelope metrics lies outside its calibrated range (10% margin)."""
+    for m, (lo, hi) in (cal.get("envelope") or {}).items():
+        x, span = values.get(m), hi - lo
+        if x is not None and np.isfinite(x) and (x < lo - 0.1 * span or x > hi + 0.1 * span):
+            return dict(predicted_success=None, note=f"{m} {x:.4g} lies outside the calibrated domains' range "
+                        f"[{lo:.4g}, {hi:.4g}]: the log looks unlike all of them, not extrapolated")
+    return None
+
+
+def envelope(pairs: list[dict], metrics) -> dict:
+    """{metric: [min, max]} over these pairs, for the metrics they all have."""
+    out = {}
+    for m in metrics:
+        x, _, _ = _xy(pairs, m)
+        if len(x):
+            out[m] = [float(x.min()), float(x.max())]
+    return out
 
 
 def _xy(pairs: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray, list[dict]]:
@@ -225,13 +247,22 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     free = [m for m in metrics if m in LABEL_FREE]
     if free and figures["metric"] not in free:
         fb_figures, fb_lodo, fb_cal = _verdict(pairs, free)
-        cals = {pol: dict(c, fallback=fb_cal["per_policy"].get(pol)) if c is not None else None
-                for pol, c in cals.items()}
+        cals = {pol: dict(c, fallback=_with_envelope(fb_cal["per_policy"].get(pol), pairs, pol, free))
+                if c is not None else None for pol, c in cals.items()}
         label_free = dict(headline=fb_figures, lodo_predictions=fb_lodo["predictions"])
     return dict(pairs=pairs, metrics=cal["scores"], headline=figures, lodo_predictions=lodo["predictions"],
                 calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free)
 
 
-__all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "fit", "gap_values",
+def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) -> dict | None:
+    """A fallback calibration with the label-free metrics' range over the pairs it was fitted on (its policy's own,
+    or every pair where it borrowed the pooled line)."""
+    if cal is None:
+        return None
+    mine = [p for p in pairs if p["policy"] == policy]
+    return dict(cal, envelope=envelope(pairs if cal.get("note") else mine, metrics))
+
+
+__all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "envelope", "fit", "gap_values",
            "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success", "rank_score",
            "summarize"]
