@@ -11,9 +11,9 @@ pick it fold by fold.
 Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval is the line's 95% prediction
 interval, 1.96 residual standard deviations widened by the gap's distance from the calibrated gaps' mean (a point
 near the range's edge is predicted from a line less sure there; the binomial noise of the measured rates is part of
-the residuals). One per bundle (its own
-pairs: a policy's robustness is its own), and a pooled one over every bundle, which a bundle without its own
-table can borrow; outside the calibrated range of the gap, no number is extrapolated.
+the residuals). One per bundle (its own pairs: a policy's robustness is its own), and a pooled one over every
+bundle, which a bundle without its own table can borrow; outside the calibrated range of the gap, no number is
+extrapolated.
 """
 
 from __future__ import annotations
@@ -90,8 +90,8 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
 def _outside_envelope(cal: dict, values: dict) -> dict | None:
     """A refusal where one of the calibration's envelope metrics lies outside its calibrated range (10% margin)."""
     for m, (lo, hi) in (cal.get("envelope") or {}).items():
-        x, span = values.get(m), hi - lo
-        if x is not None and np.isfinite(x) and (x < lo - 0.1 * span or x > hi + 0.1 * span):
+        x = values.get(m)
+        if x is not None and np.isfinite(x) and _outside(x, lo, hi):
             return dict(predicted_success=None, note=f"{m} {x:.4g} lies outside the calibrated domains' range "
                         f"[{lo:.4g}, {hi:.4g}]: the log looks unlike all of them, not extrapolated")
     return None
@@ -156,14 +156,19 @@ def predict(cal: dict, gap: float | None) -> dict:
     if gap is None or not np.isfinite(gap):
         return dict(predicted_success=None, note=f"no {cal['metric']} for this log")
     lo, hi = cal["gap_range"]
-    span = hi - lo
-    if gap < lo - 0.1 * span or gap > hi + 0.1 * span:
+    if _outside(gap, lo, hi):
         return dict(predicted_success=None, note=f"{cal['metric']} {gap:.4g} lies outside the calibrated range "
                     f"[{lo:.4g}, {hi:.4g}]: not extrapolated")
     s = float(np.clip(cal["intercept"] + cal["slope"] * gap, 0, 1))
     half = 1.96 * cal["residual_std"] * _leverage(cal, gap)
     return dict(predicted_success=s, interval95=[max(0.0, s - half), min(1.0, s + half)], metric=cal["metric"],
                 gap=float(gap), note=None)
+
+
+def _outside(x: float, lo: float, hi: float) -> bool:
+    """Outside [lo, hi] widened by 10% of its span on each side: the calibrated range, for any metric."""
+    span = hi - lo
+    return x < lo - 0.1 * span or x > hi + 0.1 * span
 
 
 def _leverage(cal: dict, gap: float) -> float:
