@@ -75,9 +75,13 @@ def load_agent(ckpt: dict) -> tuple[ActorCritic, EnvConfig]:
 def load_weights(agent: ActorCritic, state: dict) -> None:
     """load_state_dict, also for a checkpoint from before the privileged state grew (contract.PRIV gained
     time_left at its end): the critic's first layer gets zero weights for the new inputs, so it computes what
-    it computed before, and learns to use them."""
+    it computed before, and learns to use them; and a plain actor's weights into a residual actor (as its base)."""
     own = agent.state_dict()
     state = dict(state)
+    if agent.residual and not any(k.startswith("actor.base.") for k in state):
+        # a plain actor's weights start a residual one: they become its base, the correction starts at zero
+        state = {("actor.base." + k[len("actor."):] if k.startswith("actor.") else k): w for k, w in state.items()}
+        state.update({k: w for k, w in own.items() if k.startswith("actor.residual.")})
     for k, w in state.items():
         mine = own.get(k)
         if mine is not None and k.startswith("critic.") and w.ndim == 2 and mine.shape[0] == w.shape[0] \

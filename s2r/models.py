@@ -142,6 +142,21 @@ class HeadingFrame(nn.Module):
         return torch.cat([torch.stack([c * x - s * y, s * x + c * y], dim=1), v[:, 2:]], dim=1)
 
 
+class ResidualActor(nn.Module):
+    """The cloned actor (``base``) plus a correction (``residual``) whose last layer starts at zero, so the pair
+    computes what the clone computed. In fine-tuning only the correction learns (residual policy learning,
+    Johannink et al. 2019; Silver et al. 2018): RL can add to the clone's behaviour but not erase it."""
+
+    def __init__(self, base: nn.Sequential, residual: nn.Sequential):
+        super().__init__()
+        self.base, self.residual = base, residual
+        nn.init.zeros_(residual[-1].weight)
+        nn.init.zeros_(residual[-1].bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.base(x) + self.residual(x)
+
+
 def keep_in_workspace(action: torch.Tensor, tcp_xyz: torch.Tensor, pos_bound: float, floor_z: float,
                       reach: float) -> torch.Tensor:
     """The workspace limits (``s2r.contract``) on a normalized action [B, >=3] from the tcp position [B, 3]: a
@@ -180,12 +195,16 @@ class ActorCritic(nn.Module):
 
     def __init__(self, state_dim: int, action_dim: int, priv_dim: int, image_size: int = 64, channels: int = 3,
                  hidden: int = 256, asymmetric_critic: bool = True, context_head: bool = False,
-                 log_std_init: float = -3.5, heading_index: int = -1, pool: str = "keypoints"):
+                 log_std_init: float = -3.5, heading_index: int = -1, pool: str = "keypoints",
+                 residual_hidden: int = 0):
         super().__init__()
         self.preprocess = Preprocess(image_size, channels)
         self.encoder = Encoder(channels, pool=pool)
         f = self.encoder.out_dim
-        self.actor = mlp(f + state_dim, hidden, action_dim)
+        self.actor: nn.Module = mlp(f + state_dim, hidden, action_dim)
+        if residual_hidden:
+            self.actor = ResidualActor(self.actor, mlp(f + state_dim, residual_hidden, action_dim))
+            self.actor.residual.requires_grad_(False)  # zero through cloning; it learns in fine-tuning alone
         self.log_std = nn.Parameter(torch.full((action_dim,), log_std_init))
         self.asymmetric_critic = asymmetric_critic
         self.critic = mlp(f + state_dim + (priv_dim if asymmetric_critic else 0), hidden, 1)
@@ -196,6 +215,18 @@ class ActorCritic(nn.Module):
         self.aux = nn.Linear(f, 3)  # in the heading frame, as the camera sees it
         self.heading = HeadingFrame(heading_index)
         self.state_dim, self.action_dim, self.priv_dim = state_dim, action_dim, priv_dim
+
+    @property
+    def residual(self) -> bool:
+        return isinstance(self.actor, ResidualActor)
+
+    def tune_residual_only(self) -> None:
+        """Fine-tuning of a residual actor: the encoder, the cloned actor and the auxiliary heads stay as cloned;
+        the correction, the exploration noise and the critic learn."""
+        self.requires_grad_(False)
+        for m in (self.actor.residual, self.critic):
+            m.requires_grad_(True)
+        self.log_std.requires_grad_(True)
 
     def features(self, image: torch.Tensor) -> torch.Tensor:
         return self.encoder(self.preprocess(image))
@@ -237,6 +268,10 @@ class ModelConfig:
     log_std_init: float = -3.5
     """exploration noise, std 0.03 of the normalized action (4.5 mm a waypoint): the cloned policy's sampled
     rollouts succeeded 31% at std 0.1 and 63% at 0.05, against 86% with its mean action"""
+    residual_hidden: int = 0
+    """> 0: the actor is the cloned MLP plus a residual MLP of this width whose output starts at zero; fine-tuning
+    trains only the residual (and the critic, and the noise), the encoder and the clone stay as cloned (0: the
+    whole network fine-tunes)"""
 
 
 def build_agent(model: ModelConfig, image_size: int, use_depth: bool) -> ActorCritic:
@@ -245,7 +280,8 @@ def build_agent(model: ModelConfig, image_size: int, use_depth: bool) -> ActorCr
         state_dim=len(contract.STATE), action_dim=len(contract.ACTION), priv_dim=len(contract.PRIV),
         image_size=image_size, channels=4 if use_depth else 3, asymmetric_critic=model.asymmetric_critic,
         context_head=model.context_head, log_std_init=model.log_std_init, pool=model.encoder_pool,
-        heading_index=contract.STATE.index("tcp_pose.qw") if model.heading_frame else -1)
+        heading_index=contract.STATE.index("tcp_pose.qw") if model.heading_frame else -1,
+        residual_hidden=model.residual_hidden)
 
 
 def image_input(obs: dict[str, torch.Tensor]) -> torch.Tensor:

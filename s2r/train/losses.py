@@ -160,7 +160,8 @@ class Weights:
 def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfig, w: Weights):
     """PPO's loss on one minibatch of the rollout, plus BC on demos and teacher steps (with relabel, on every
     visited state), aux and context."""
-    feat = agent.features(image_input(mb))
+    # a residual actor's encoder is frozen: its features were computed once for the whole rollout
+    feat = mb["feat"] if "feat" in mb else agent.features(image_input(mb))
     dist = agent.dist(feat, mb["state"])
     logratio = dist.log_prob(mb["actions"]).sum(1) - mb["logprobs"]
     ratio = logratio.clamp(max=20.0).exp()  # finite: a capped branch's zero gradient times inf would be NaN
@@ -177,7 +178,8 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
                         cfg.clip_coef if cfg.clip_vloss else None)
     ent = dist.entropy().sum(1).mean()
     # BC: demos and the teacher's steps always; with relabel every visited state, labelled by the expert (DAgger)
-    bc = bc_loss(agent, bc_batch, cfg.aux_coef)
+    aux_coef = 0.0 if agent.residual else cfg.aux_coef  # the aux head trains the encoder, which a residual keeps
+    bc = bc_loss(agent, bc_batch, aux_coef)
     mean = agent.actor_mean(feat, mb["state"])
     if cfg.relabel:
         bc = bc + F.mse_loss(mean, mb["expert"].clamp(-1, 1))
@@ -187,8 +189,8 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
     loss = w.pg * pg_loss - cfg.ent_coef * ent + cfg.vf_coef * v_loss + w.bc * bc
     if not w.actor:  # the critic reads the features detached: this gradient reaches the critic alone
         loss = cfg.vf_coef * v_loss
-    elif cfg.aux_coef:
-        loss = loss + cfg.aux_coef * aux_loss(agent, feat, mb["priv"], mb["state"], mb["visible"])
+    elif aux_coef:
+        loss = loss + aux_coef * aux_loss(agent, feat, mb["priv"], mb["state"], mb["visible"])
     ctx_loss = torch.zeros(())
     if agent.context is not None:
         ctx_loss = F.binary_cross_entropy_with_logits(agent.context(feat), context_targets(mb["priv"], mb["visible"]))
@@ -207,6 +209,9 @@ def ppo_update(agent: ActorCritic, optimizer, batch: dict, dagger, cfg: TrainCon
     n = len(batch["state"])
     mbs = n // cfg.num_minibatches
     clipfracs, stats = [], {}
+    if agent.residual:  # the encoder does not change in this update: one forward instead of one a minibatch
+        with torch.no_grad():
+            batch = dict(batch, feat=agent.features(image_input(batch)))
     for epoch in range(cfg.update_epochs):
         perm = torch.randperm(n, generator=g)
         for s in range(0, n, mbs):
@@ -236,7 +241,7 @@ def value_epochs(agent: ActorCritic, optimizer, batch: dict, cfg: TrainConfig, e
     n = len(batch["state"])
     mbs = n // cfg.num_minibatches
     with torch.no_grad():
-        feat = agent.features(image_input(batch))
+        feat = batch["feat"] if "feat" in batch else agent.features(image_input(batch))
     for _ in range(epochs):
         perm = torch.randperm(n, generator=g)
         for s in range(0, n, mbs):
