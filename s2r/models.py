@@ -202,9 +202,6 @@ class ActorCritic(nn.Module):
         self.encoder = Encoder(channels, pool=pool)
         f = self.encoder.out_dim
         self.actor: nn.Module = mlp(f + state_dim, hidden, action_dim)
-        if residual_hidden:
-            self.actor = ResidualActor(self.actor, mlp(f + state_dim, residual_hidden, action_dim))
-            self.actor.residual.requires_grad_(False)  # zero through cloning; it learns in fine-tuning alone
         self.log_std = nn.Parameter(torch.full((action_dim,), log_std_init))
         self.asymmetric_critic = asymmetric_critic
         self.critic = mlp(f + state_dim + (priv_dim if asymmetric_critic else 0), hidden, 1)
@@ -215,6 +212,9 @@ class ActorCritic(nn.Module):
         self.aux = nn.Linear(f, 3)  # in the heading frame, as the camera sees it
         self.heading = HeadingFrame(heading_index)
         self.state_dim, self.action_dim, self.priv_dim = state_dim, action_dim, priv_dim
+        if residual_hidden:  # built last, so the other modules start as they do without it (the same clone)
+            self.actor = ResidualActor(self.actor, mlp(f + state_dim, residual_hidden, action_dim))
+            self.actor.residual.requires_grad_(False)  # zero through cloning; it learns in fine-tuning alone
 
     @property
     def residual(self) -> bool:
@@ -268,10 +268,10 @@ class ModelConfig:
     log_std_init: float = -3.5
     """exploration noise, std 0.03 of the normalized action (4.5 mm a waypoint): the cloned policy's sampled
     rollouts succeeded 31% at std 0.1 and 63% at 0.05, against 86% with its mean action"""
-    residual_hidden: int = 0
+    residual_hidden: int = 64
     """> 0: the actor is the cloned MLP plus a residual MLP of this width whose output starts at zero; fine-tuning
-    trains only the residual (and the critic, and the noise), the encoder and the clone stay as cloned (0: the
-    whole network fine-tunes)"""
+    trains only the residual (and the critic, and the noise), the encoder and the clone stay as cloned, so RL
+    cannot unlearn the clone (0: the whole network fine-tunes, the recipe until 2026-12-17)"""
 
 
 def build_agent(model: ModelConfig, image_size: int, use_depth: bool) -> ActorCritic:

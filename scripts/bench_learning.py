@@ -40,10 +40,13 @@ from s2r.io import write_json  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
 # the ablation of --compare is the second arm; relabel and dagger_only are the recipe of 2026-12-17 (its "recipe"
-# and "dagger_only" arms then: DAgger's relabelled visits were on by default) and its ablation
-ARMS = {"recipe": [], "pg_off": ["--pg-coef", "0"], "relabel": ["--relabel"],
-        "dagger_only": ["--relabel", "--pg-coef", "0"]}
-ABLATIONS = {"recipe": "pg_off", "relabel": "dagger_only"}
+# and "dagger_only" arms then: DAgger's relabelled visits were on by default); whole and whole_pg_off are the recipe
+# of 2026-12-17 (night), which fine-tuned the whole network instead of a residual on the frozen clone
+WHOLE = ["--residual-hidden", "0", "--pg-coef", "0.05", "--learning-rate", "1e-4"]
+ARMS = {"recipe": [], "pg_off": ["--pg-coef", "0"], "relabel": WHOLE + ["--relabel"],
+        "dagger_only": WHOLE + ["--relabel", "--pg-coef", "0"], "whole": WHOLE,
+        "whole_pg_off": ["--residual-hidden", "0", "--pg-coef", "0", "--learning-rate", "1e-4"]}
+ABLATIONS = {"recipe": "pg_off", "relabel": "dagger_only", "whole": "whole_pg_off"}
 
 
 def train(run_dir: Path, seed: int, flags: list[str]) -> list[str]:

@@ -270,6 +270,7 @@ def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_wi
     torch.manual_seed(0)
     n, na = 8, len(contract.ACTION)
     agent = build_agent(TrainConfig(run_dir=tmp_path).model, 64, False)
+    torch.manual_seed(0)  # the batch does not depend on how many weights the network drew
     mb = dict(rgb=torch.randint(0, 256, (n, 64, 64, 3), dtype=torch.uint8), state=torch.randn(n, len(contract.STATE)),
               priv=torch.randn(n, len(contract.PRIV)), expert=torch.rand(n, na) * 2 - 1,
               visible=torch.ones(n, dtype=torch.bool), actions=torch.zeros(n, na), logprobs=torch.zeros(n),
@@ -292,3 +293,35 @@ def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_wi
     assert abs(same - moved) > 1e-3  # the teacher's steps: cloned
     same, moved = bc(True, slice(0, 6))
     assert abs(same - moved) > 1e-3  # --relabel: the learner's visits cloned too (DAgger)
+
+
+def test_a_residual_actor_fine_tunes_its_correction_alone_and_exports(tmp_path, tiny_run):
+    from s2r.checkpoint import load_agent
+
+    d = tmp_path / "res"
+    d.mkdir()
+    (d / "demos.npz").symlink_to(tiny_run / "demos.npz")  # the same demos: no second collection
+    bc = tiny_run / "checkpoints" / "bc.pt"
+    plain = [a for a in TINY if a != "--relabel"]
+    r = run_cli("train", "--run-dir", str(d), "--seed", "3", "--init-from", str(bc), "--residual-hidden", "16",
+                "--pg-gate", "0", *plain, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    base = torch.load(bc, weights_only=False)["model"]
+    ck = torch.load(d / "checkpoints" / "latest.pt", weights_only=False)
+    for key in ("model", "online"):
+        w = ck[key]
+        for name, v in base.items():  # the encoder, the clone and its aux head: exactly as cloned
+            if not name.startswith(("critic.", "log_std")):
+                assert torch.equal(w["actor.base." + name[6:] if name.startswith("actor.") else name], v), name
+        assert w["actor.residual.4.weight"].abs().max() > 0  # the correction learned (it started at zero)
+    r = run_cli("export", "--checkpoint", str(d / "checkpoints" / "latest.pt"), "--out", str(tmp_path / "b"),
+                "--reference-episodes", "2")
+    assert r.returncode == 0, r.stderr[-3000:]
+    bundle = torch.jit.load(str(tmp_path / "b" / "policy.pt"))
+    agent, _ = load_agent(ck)
+    g = torch.Generator().manual_seed(0)
+    image = torch.randint(0, 256, (3, 64, 64, 3), dtype=torch.uint8, generator=g)
+    state = torch.randn(3, agent.state_dim, generator=g) * 0.1
+    with torch.no_grad():
+        assert torch.allclose(bundle.head(bundle.feature_maps(image), state),
+                              agent.actor_mean(agent.features(image), state), atol=1e-5)

@@ -75,8 +75,9 @@ class TrainConfig:
     # PPO (CleanRL's continuous-action recipe)
     num_steps: int = 64
     """decisions per worker per rollout"""
-    learning_rate: float = 1e-4
-    """PPO phase (the BC warm start uses bc_lr); small, so fine-tuning refines the cloned policy, never erases it"""
+    learning_rate: float = 3e-4
+    """PPO phase (the BC warm start uses bc_lr). The recipe fine-tunes a residual on a frozen clone, which no step
+    can erase; with --residual-hidden 0 (the whole network fine-tunes) 1e-4 was the recipe"""
     anneal_lr: bool = True
     ema_decay: float = 0.95
     """the evaluated, checkpointed and exported policy is an exponential moving average of the trained weights, this
@@ -88,10 +89,11 @@ class TrainConfig:
     update_epochs: int = 4
     num_minibatches: int = 2
     norm_adv: bool = True
-    pg_coef: float = 0.05
+    pg_coef: float = 0.2
     """weight of PPO's clipped surrogate beside the BC term (bc_coef). With the small exploration noise a precise
     grasp needs (std 0.03), the surrogate's gradient is ~1/std times the BC term's, so at weight 1 its noise
-    drowns the cloned policy (docs/decisions.md)"""
+    drowned the cloned policy when the whole network fine-tuned (0.05 was the recipe then); the residual takes
+    0.2 (docs/decisions.md, 2026-12-18)"""
     pg_gate: float = 0.5
     """the surrogate counts (weight pg_coef) only while the critic's explained variance over the last
     pg_gate_window rollouts is at least this: a critic that cannot fit values gives noise for advantages (the
