@@ -261,6 +261,24 @@ def test_a_checkpoint_from_before_time_left_loads_and_its_critic_computes_what_i
     assert torch.equal(fresh.actor_mean(feat, state), agent.actor_mean(feat, state))
 
 
+def test_a_plain_actors_weights_start_a_residual_one_that_acts_as_it_did():
+    from s2r.checkpoint import load_weights
+    from s2r.models import ModelConfig, build_agent
+
+    torch.manual_seed(0)
+    plain = build_agent(ModelConfig(residual_hidden=0), 64, False)
+    res = build_agent(ModelConfig(residual_hidden=16), 64, False)
+    load_weights(res, plain.state_dict())
+    image = torch.randint(0, 256, (4, 64, 64, 3), dtype=torch.uint8)
+    state = torch.randn(4, plain.state_dim) * 0.1
+    with torch.no_grad():
+        assert torch.equal(res(image, state), plain(image, state))
+    res.tune_residual_only()
+    learns = {n.split(".")[0] + ("." + n.split(".")[1] if n.startswith("actor.") else "")
+              for n, p in res.named_parameters() if p.requires_grad}
+    assert learns == {"actor.residual", "critic", "log_std"}
+
+
 def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_with_relabel(tmp_path):
     from s2r import contract
     from s2r.models import build_agent
@@ -303,17 +321,18 @@ def test_a_residual_actor_fine_tunes_its_correction_alone_and_exports(tmp_path, 
     (d / "demos.npz").symlink_to(tiny_run / "demos.npz")  # the same demos: no second collection
     bc = tiny_run / "checkpoints" / "bc.pt"
     plain = [a for a in TINY if a != "--relabel"]
-    r = run_cli("train", "--run-dir", str(d), "--seed", "3", "--init-from", str(bc), "--residual-hidden", "16",
-                "--pg-gate", "0", *plain, timeout=600)
+    r = run_cli("train", "--run-dir", str(d), "--seed", "3", "--init-from", str(bc), "--pg-gate", "0", *plain,
+                timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     base = torch.load(bc, weights_only=False)["model"]
+    assert base["actor.residual.4.weight"].abs().max() == 0  # cloning leaves the correction at zero
     ck = torch.load(d / "checkpoints" / "latest.pt", weights_only=False)
     for key in ("model", "online"):
         w = ck[key]
         for name, v in base.items():  # the encoder, the clone and its aux head: exactly as cloned
-            if not name.startswith(("critic.", "log_std")):
-                assert torch.equal(w["actor.base." + name[6:] if name.startswith("actor.") else name], v), name
-        assert w["actor.residual.4.weight"].abs().max() > 0  # the correction learned (it started at zero)
+            if not name.startswith(("critic.", "log_std", "actor.residual.")):
+                assert torch.equal(w[name], v), name
+        assert w["actor.residual.4.weight"].abs().max() > 0  # the correction learned
     r = run_cli("export", "--checkpoint", str(d / "checkpoints" / "latest.pt"), "--out", str(tmp_path / "b"),
                 "--reference-episodes", "2")
     assert r.returncode == 0, r.stderr[-3000:]
