@@ -279,6 +279,19 @@ def test_a_plain_actors_weights_start_a_residual_one_that_acts_as_it_did():
     assert learns == {"actor.residual", "critic", "log_std"}
 
 
+def test_resuming_a_whole_network_run_with_the_residual_default_is_refused_in_one_line(tmp_path):
+    from s2r.errors import UserError
+    from s2r.models import ModelConfig
+    from s2r.train.checkpoint import check_resumable
+    from s2r.train.config import TrainConfig, to_dict
+
+    saved = to_dict(TrainConfig(run_dir=tmp_path))
+    saved["model"].pop("residual_hidden")  # as a run of 2026-12-17 saved it
+    with pytest.raises(UserError, match="--residual-hidden 64 differs from the run's 0"):
+        check_resumable(saved, TrainConfig(run_dir=tmp_path))
+    check_resumable(saved, TrainConfig(run_dir=tmp_path, model=ModelConfig(residual_hidden=0)))  # its own shape
+
+
 def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_with_relabel(tmp_path):
     from s2r import contract
     from s2r.models import build_agent

@@ -142,6 +142,9 @@ def check_resumable(saved: dict, cfg: TrainConfig) -> None:
     env = saved_env(saved)
     pairs = [(k, saved[k], now[k]) for k in RESUME_KEYS if k in saved]  # runs older than a key skip it
     pairs += [(k, env.get(k), now["env"][k]) for k in RESUME_ENV_KEYS]
+    # the network's shape: a run from before the residual (2026-12-18) saved no residual_hidden, and had none
+    was_residual = (saved.get("model") or {}).get("residual_hidden", 0)
+    pairs.append(("residual_hidden", was_residual, now["model"]["residual_hidden"]))
     for k, was, is_ in pairs:
         if was != is_:
             raise UserError(f"--resume: --{k.replace('_', '-')} {is_} differs from the run's {was}")
