@@ -30,7 +30,7 @@ class TrainConfig:
     total_steps: int = 25_600
     """environment decisions of PPO fine-tuning (all workers together; demos not counted): the recipe's budget is
     fixed in demos, BC epochs and decisions, so a slower machine takes longer instead of training less (200
-    updates of 128; ~21 min here, ~53 min with the demos and cloning)"""
+    updates of 128; ~10 min here with the residual, ~30 min with the demos and cloning)"""
     num_envs: int = 2
     """CPU worker processes"""
     time_limit_min: float = 60.0
