@@ -78,7 +78,7 @@ def load_weights(agent: ActorCritic, state: dict) -> None:
     it computed before, and learns to use them; and a plain actor's weights into a residual actor (as its base)."""
     own = agent.state_dict()
     state = dict(state)
-    if agent.residual and not any(k.startswith("actor.base.") for k in state):
+    if agent.has_residual and not any(k.startswith("actor.base.") for k in state):
         # a plain actor's weights start a residual one: they become its base, the correction starts at zero
         state = {("actor.base." + k[len("actor."):] if k.startswith("actor.") else k): w for k, w in state.items()}
         state.update({k: w for k, w in own.items() if k.startswith("actor.residual.")})

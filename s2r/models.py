@@ -217,7 +217,7 @@ class ActorCritic(nn.Module):
             self.actor.residual.requires_grad_(False)  # zero through cloning; it learns in fine-tuning alone
 
     @property
-    def residual(self) -> bool:
+    def has_residual(self) -> bool:
         return isinstance(self.actor, ResidualActor)
 
     def tune_residual_only(self) -> None:

@@ -45,7 +45,7 @@ from provenance import git_commit  # noqa: E402
 WHOLE = ["--residual-hidden", "0", "--pg-coef", "0.05", "--learning-rate", "1e-4"]
 ARMS = {"recipe": [], "pg_off": ["--pg-coef", "0"], "relabel": WHOLE + ["--relabel"],
         "dagger_only": WHOLE + ["--relabel", "--pg-coef", "0"], "whole": WHOLE,
-        "whole_pg_off": ["--residual-hidden", "0", "--pg-coef", "0", "--learning-rate", "1e-4"]}
+        "whole_pg_off": WHOLE + ["--pg-coef", "0"]}
 ABLATIONS = {"recipe": "pg_off", "relabel": "dagger_only", "whole": "whole_pg_off"}
 
 

@@ -80,7 +80,7 @@ def run(cfg: TrainConfig) -> dict:
         log.bc_row(time.time() - t_start, p.last_eval, bc_mse)
         for name in ("bc.pt", "best.pt"):  # the behaviour-cloned policy is the first candidate for the best one
             ckpts.save(name, ln, p, 0)
-    if agent.residual:  # from here on only the correction, the noise and the critic learn
+    if agent.has_residual:  # from here on only the correction, the noise and the critic learn
         agent.tune_residual_only()
     dagger = AggregateSet(demos, run_dir / "dagger", cfg.dagger_buffer // batch_size if cfg.relabel else 0,
                           batch_size)

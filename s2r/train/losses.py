@@ -160,7 +160,7 @@ class Weights:
 def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfig, w: Weights):
     """PPO's loss on one minibatch of the rollout, plus BC on demos and teacher steps (with relabel, on every
     visited state), aux and context."""
-    # a residual actor's encoder is frozen: its features were computed once for the whole rollout
+    # a residual actor's encoder is frozen: the rollout kept the features it acted on (Rollout.flat)
     feat = mb["feat"] if "feat" in mb else agent.features(image_input(mb))
     dist = agent.dist(feat, mb["state"])
     logratio = dist.log_prob(mb["actions"]).sum(1) - mb["logprobs"]
@@ -178,7 +178,7 @@ def minibatch_loss(agent: ActorCritic, mb: dict, bc_batch: dict, cfg: TrainConfi
                         cfg.clip_coef if cfg.clip_vloss else None)
     ent = dist.entropy().sum(1).mean()
     # BC: demos and the teacher's steps always; with relabel every visited state, labelled by the expert (DAgger)
-    aux_coef = 0.0 if agent.residual else cfg.aux_coef  # the aux head trains the encoder, which a residual keeps
+    aux_coef = 0.0 if agent.has_residual else cfg.aux_coef  # the aux head trains the encoder, which a residual keeps
     bc = bc_loss(agent, bc_batch, aux_coef)
     mean = agent.actor_mean(feat, mb["state"])
     if cfg.relabel:
@@ -209,9 +209,6 @@ def ppo_update(agent: ActorCritic, optimizer, batch: dict, dagger, cfg: TrainCon
     n = len(batch["state"])
     mbs = n // cfg.num_minibatches
     clipfracs, stats = [], {}
-    if agent.residual:  # the encoder does not change in this update: one forward instead of one a minibatch
-        with torch.no_grad():
-            batch = dict(batch, feat=agent.features(image_input(batch)))
     for epoch in range(cfg.update_epochs):
         perm = torch.randperm(n, generator=g)
         for s in range(0, n, mbs):

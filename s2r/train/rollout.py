@@ -88,12 +88,14 @@ class Rollout:
         self.actions = torch.zeros((T, N, action_dim))
         self.logprobs, self.rewards, self.dones, self.values = (torch.zeros((T, N)) for _ in range(4))
         self.teacher, self.visible = torch.zeros((T, N), dtype=torch.bool), torch.zeros((T, N), dtype=torch.bool)
+        self.feat, self.frozen_encoder = None, False  # the features the learner acted on (see flat)
 
     def collect(self, agent: ActorCritic, envs, update: int, sample: bool, adr=None):
         """Seeded resets (a resumed run continues exactly as the uninterrupted one), then T steps; teacher
         episodes (the expert acts, DAgger's beta) are drawn per episode. Returns (next_obs, next_done, episodes)."""
         cfg = self.cfg
         N = cfg.num_envs
+        self.frozen_encoder = agent.has_residual
         rng = np.random.default_rng([cfg.seed, update])
         next_obs, _ = envs.reset(seed=[SEEDS.train_rollout(cfg.seed, update, i, N) for i in range(N)])
         next_done, next_visible = torch.zeros(N), torch.ones(N, dtype=torch.bool)
@@ -106,6 +108,9 @@ class Rollout:
             self.dones[step], self.visible[step] = next_done, next_visible
             with torch.no_grad():
                 feat = agent.features(image_input(o))
+                if self.feat is None:
+                    self.feat = torch.zeros(self.actions.shape[:2] + feat.shape[1:])
+                self.feat[step] = feat
                 dist = agent.dist(feat, o["state"])
                 action = dist.sample() if sample else dist.mean  # the latent; executed through decide() below
                 action[is_teacher] = o["expert"][is_teacher]  # the teacher acts; PPO will not learn from it
@@ -143,6 +148,8 @@ class Rollout:
         b.update(visible=self.visible.reshape(-1), actions=self.actions.reshape(-1, self.actions.shape[-1]),
                  logprobs=self.logprobs.reshape(-1), advantages=advantages.reshape(-1), returns=returns.reshape(-1),
                  values=self.values.reshape(-1), learner=~self.teacher.reshape(-1))
+        if self.frozen_encoder:  # the update's encoder is the rollout's: its features, not a second forward
+            b["feat"] = self.feat.reshape(-1, self.feat.shape[-1])
         return b
 
 
