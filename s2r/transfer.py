@@ -129,16 +129,21 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     from s2r.deploy.replay import run as replay
     from s2r.evaluate import EvalConfig
     from s2r.evaluate import run as evaluate
+    from s2r.gap.calibration import gap_values
 
     dname = _domain_name(domain)
     out = Path(cfg.out)
     path = out / "pairs" / f"{pname}__{dname}.json"
-    if path.exists():
-        return json.loads(path.read_text())
+    old = json.loads(path.read_text()) if path.exists() else None
+    if old is not None and not set(gap_values({})) - set(old["gap"]):
+        return old
     rep_dir = out / "replay" / f"{pname}__{dname}"
     replay(ReplayConfig(policy=Path(policy), mcap=log, out=rep_dir, figures=False, copy_camera=False,
                         torch_threads=cfg.torch_threads))
     gap = gap_metrics(json.loads((rep_dir / "report.json").read_text()))
+    if old is not None:  # a pair from before a gap metric was added: its replay again, its closed loop kept
+        write_json(path, dict(old, gap=gap))
+        return dict(old, gap=gap)
     ev_path = out / "eval" / f"{pname}__{dname}.json"
     evaluate(EvalConfig(out=ev_path, policy=Path(policy), episodes=cfg.episodes, seed=cfg.seed, profile=domain,
                         num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, video_episodes=1, ray=cfg.ray,

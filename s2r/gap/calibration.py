@@ -47,7 +47,8 @@ LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error", "slide_error
 what a working one does (a tcp 18 cm off against 2), and success, bounded at 0, is nearer linear in the log"""
 
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
-           "gripper_disagreement", "miss_fraction", "slide_error", "slide_miss_fraction",
+           "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
+           "slide_miss_fraction",
            *(f"log_{m}" for m in LOG_SCALE))
 
 
@@ -58,6 +59,7 @@ def gap_values(gap: dict) -> dict:
              ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
              open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
              gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"),
+             rel_miss_fraction=ole.get("rel_miss_fraction"), late_miss_fraction=ole.get("late_miss_fraction"),
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"))
     return add_log_scale(v)
 

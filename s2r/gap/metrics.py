@@ -104,6 +104,8 @@ def action_gap(real: np.ndarray, sim: np.ndarray, names: Optional[list[str]] = N
 # a miss: the tcp target off by more than the dice's half-edge (the default dice is 2 cm), where fingers closing
 # on it start to graze a face instead of straddling it
 MISS_TOLERANCE_M = 0.01
+REL_TOLERANCE = 0.2
+"""rel_miss_fraction's tolerance grows by this share of the commanded move's length (m per m)"""
 
 
 def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarray,
@@ -111,14 +113,22 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     """Policy vs logged actions on the same frames (in time order), both in physical units (m, rad, gripper
     command) with the contract's action layout (ee.dx..drz, gripper): per-dimension mean error over the action
     scale, the tcp position error (m), the gripper decisions' disagreement and the miss fraction; and the same
-    position error and miss fraction on the *slide* frames alone (``slide_*``, None where the log has none)."""
+    position error and miss fraction on the *slide* frames alone (``slide_*``, None where the log has none). Two
+    misses that weigh frames by what the closed loop can still correct (docs/decisions.md, 2026-12-18):
+    ``rel_miss_fraction`` widens the tolerance by REL_TOLERANCE of the commanded move (an error on a long move is
+    looked at again from nearer), ``late_miss_fraction`` counts the frames from the slide on (the slide, the close
+    and the lift: no later look corrects them)."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
     miss = (pos > tolerance_m) | grip
     slide = slide_frames(logged[:, -1])
+    late = slide | (logged[:, -1] < 0)
+    rel = (pos > tolerance_m + REL_TOLERANCE * np.linalg.norm(logged[:, :3], axis=1)) | grip
     return dict(per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
+                rel_miss_fraction=float(rel.mean()),
+                late_miss_fraction=float(miss[late].mean()) if late.any() else None,
                 slide_frames=int(slide.sum()), slide_error_m=float(pos[slide].mean()) if slide.any() else None,
                 slide_miss_fraction=float(miss[slide].mean()) if slide.any() else None)
 
