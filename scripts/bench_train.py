@@ -10,7 +10,10 @@ loop (policy forward, rollout, GAE, update; evaluation excluded), from its metri
 clone (100 demos, 5 BC epochs) as the recipe fine-tunes its own. Both GraspDice-v1 in waypoint mode
 (the recipe's: one decision = one 0.5 s waypoint, 50 physics steps) at 64x64 rgb under the full profile, with
 the default episode length (EnvConfig.max_episode_steps decisions). The loop's figure averages its fine-tuning
-updates (the critic's warm-up updates, which fit the critic alone, come first and are not counted).
+updates (the critic's warm-up updates, which fit the critic alone, come first and are not counted). "The loop's own
+rollouts alone" collects the loop's rollouts as it does (``Rollout.collect``: its policy's forward pass between the
+steps, its actions) without the updates, so loop / that is the share the updates leave; loop / the expert's
+rollouts also counts what acting with a network costs the workers.
 """
 
 from __future__ import annotations
@@ -81,6 +84,32 @@ def training_sps(k: int, updates: int, tmp: Path) -> tuple[float, float, float]:
             kl_stops)
 
 
+def policy_rollout_sps(k: int, tmp: Path, rollouts: int) -> float:
+    """The training loop's own rollouts without its updates: ``Rollout.collect`` (seeded resets, the policy's
+    forward pass and value, the final observations' values) with the policy the loop ended on, so the actions and
+    the physics they cost are the loop's; the first collect warms up."""
+    import torch
+
+    from s2r import contract
+    from s2r.checkpoint import load_agent, load_checkpoint
+    from s2r.envs.vector import make_vector_env
+    from s2r.train.config import TrainConfig
+    from s2r.train.rollout import Rollout
+
+    cfg = TrainConfig(run_dir=tmp / f"k{k}", num_envs=k)
+    torch.set_num_threads(cfg.torch_threads)
+    agent, _ = load_agent(load_checkpoint(cfg.run_dir / "checkpoints" / "latest.pt"))
+    envs = make_vector_env(cfg.env, k)
+    ro = Rollout(cfg, len(contract.ACTION), len(contract.STATE), len(contract.PRIV))
+    sps = []
+    for update in range(1, rollouts + 2):
+        t = time.perf_counter()
+        ro.collect(agent, envs, update, sample=False)
+        sps.append(cfg.num_steps * k / (time.perf_counter() - t))
+    envs.close()
+    return float(np.mean(sps[1:]))
+
+
 def main() -> None:
     from s2r.config import EnvConfig
     from s2r.envs.vector import make_vector_env
@@ -96,14 +125,17 @@ def main() -> None:
             ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps, expert=True)
             ro_random = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps // 4)
             loop, loop_rollout, kl_stops = training_sps(k, args.updates, Path(tmp))
+            own = policy_rollout_sps(k, Path(tmp), args.updates)
             pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 8)
             res[k] = dict(rollout_only=ro, rollout_only_random_actions=ro_random, training_loop=loop,
-                          rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro, pickcube_rollout=pc,
+                          rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro,
+                          policy_rollout_only=own, loop_over_policy_rollout=loop / own, pickcube_rollout=pc,
                           updates_stopped_at_target_kl=kl_stops)
             print(f"K={k}: rollouts alone {ro:6.1f} steps/s (random actions, every episode to its limit: "
                   f"{ro_random:.1f}) | training loop {loop:6.1f} steps/s ({loop / ro:.0%} of rollouts alone; rollouts "
-                  f"inside it {loop_rollout:.1f}; {kl_stops:.0%} of its updates stopped at target_kl) | PickCube-v1 rgb "
-                  f"rollouts {pc:6.1f} steps/s", flush=True)
+                  f"inside it {loop_rollout:.1f}; {kl_stops:.0%} of its updates stopped at target_kl) | the loop's own "
+                  f"rollouts alone (its policy acting, no updates) {own:6.1f} steps/s: the loop makes {loop / own:.0%} "
+                  f"of them | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
     print(json.dumps(res))
     if args.out:
         from s2r.io import write_json

@@ -89,3 +89,23 @@ def test_slide_frames_are_the_open_commands_before_a_close():
     assert ole["miss_fraction"] == pytest.approx(2 / 8)
     no_close = open_loop_agreement(policy[:2], logged[:2], scale)  # a log that never closes has no slide
     assert no_close["slide_frames"] == 0 and no_close["slide_error_m"] is None
+
+
+def test_the_misses_weighted_by_what_the_closed_loop_corrects():
+    """rel_miss_fraction: 1 cm plus 20% of the commanded move (a 2 cm error on a 15 cm move is looked at again from
+    nearer; on a 3 cm slide it is a miss); late_miss_fraction: the frames from the slide on (slide, close, lift)."""
+    from s2r.gap.metrics import open_loop_agreement
+
+    scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
+    logged = np.zeros((4, 7))
+    logged[:, 2] = [-0.15, -0.03, 0.0, 0.08]  # descend, slide, close, lift
+    logged[:, -1] = [1, 1, -1, -1]
+    policy = logged.copy()
+    policy[0, 0] = 0.02  # 2 cm off on the 15 cm descent: within 1 + 3 cm
+    policy[1, 0] = 0.02  # 2 cm off on the 3 cm slide: beyond 1 + 0.6 cm
+    ole = open_loop_agreement(policy, logged, scale)
+    assert ole["miss_fraction"] == pytest.approx(2 / 4)
+    assert ole["rel_miss_fraction"] == pytest.approx(1 / 4)
+    assert ole["late_miss_fraction"] == pytest.approx(1 / 3)  # the slide of slide, close and lift
+    never = open_loop_agreement(policy[:1], logged[:1], scale)  # no slide, no close: no late frames
+    assert never["late_miss_fraction"] is None

@@ -151,6 +151,17 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     mtime = (out / "pairs" / "policy__mine.json").stat().st_mtime
     r = run_cli(*args, timeout=300)
     assert r.returncode == 0 and (out / "pairs" / "policy__mine.json").stat().st_mtime == mtime
+    # a pair kept from before a gap metric existed: replayed again for it, its closed-loop episodes kept
+    kept = out / "pairs" / "policy__grey_dice.json"
+    old = json.loads(kept.read_text())
+    del old["gap"]["late_miss_fraction"]
+    kept.write_text(json.dumps(old))
+    ev_mtime = (out / "eval" / "policy__grey_dice.json").stat().st_mtime
+    r = run_cli(*args, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    again = json.loads(kept.read_text())
+    assert "late_miss_fraction" in again["gap"] and again["success_rate"] == old["success_rate"]
+    assert (out / "eval" / "policy__grey_dice.json").stat().st_mtime == ev_mtime
     cal = json.loads((pol / "calibration.json").read_text())
     assert cal["metric"] == res["headline"]["metric"] and cal["pairs"] == 3
     # the gap logs are at the policy's own size: the domain's sensor effects as the closed loop sees them
