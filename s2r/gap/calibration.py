@@ -231,7 +231,7 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
     pooled = fit(pairs, headline)
     for pol, c in cals.items():
         if c is None and pooled is not None:
-            cals[pol] = dict(pooled, note="pooled over every policy: too few pairs of its own")
+            cals[pol] = dict(pooled, borrowed=True, note="pooled over every policy: too few pairs of its own")
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
     # lodo_within_10; how many there were, and how the predictions that were made fared, beside it
@@ -267,7 +267,7 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     if cal is None:
         return None
     mine = [p for p in pairs if p["policy"] == policy]
-    return dict(cal, envelope=envelope(pairs if cal.get("note") else mine, metrics))
+    return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
 __all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "envelope", "fit", "gap_values",
