@@ -356,14 +356,17 @@ class Replayer:
         near = np.abs(keys[idx] - times) <= 50_000_000
         if not near.any():
             return dict(note=f"{len(logged)} logged actions, none within 50 ms of a frame")
-        from s2r.gap.metrics import MISS_TOLERANCE_M, open_loop_agreement
+        from s2r.gap.metrics import MISS_TOLERANCE_M, REL_TOLERANCE, open_loop_agreement
 
         L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
         ole = open_loop_agreement(A[near], L, self.scale)
         return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "
-                        "the frames whose logged command keeps the gripper open and the next one closes it"}
+                        "the frames whose logged command keeps the gripper open and the next one closes it; "
+                        "late_miss_fraction: the misses from the slide on (slide, close, lift); rel_miss_fraction: "
+                        "the tolerance grown by "
+                        f"{REL_TOLERANCE:g} of the commanded move"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure
