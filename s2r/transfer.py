@@ -142,8 +142,9 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
                         torch_threads=cfg.torch_threads))
     gap = gap_metrics(json.loads((rep_dir / "report.json").read_text()))
     if old is not None:  # a pair from before a gap metric was added: its replay again, its closed loop kept
-        write_json(path, dict(old, gap=gap))
-        return dict(old, gap=gap)
+        pair = dict(old, gap=gap)
+        write_json(path, pair)
+        return pair
     ev_path = out / "eval" / f"{pname}__{dname}.json"
     evaluate(EvalConfig(out=ev_path, policy=Path(policy), episodes=cfg.episodes, seed=cfg.seed, profile=domain,
                         num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, video_episodes=1, ray=cfg.ray,

@@ -365,8 +365,7 @@ class Replayer:
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "
                         "the frames whose logged command keeps the gripper open and the next one closes it; "
                         "late_miss_fraction: the misses from the slide on (slide, close, lift); rel_miss_fraction: "
-                        "the tolerance grown by "
-                        f"{REL_TOLERANCE:g} of the commanded move"}
+                        f"the tolerance grown by {REL_TOLERANCE:g} of the commanded move"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure
