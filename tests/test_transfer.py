@@ -26,6 +26,23 @@ def test_calibration_fits_a_line_predicts_inside_its_range_and_refuses_outside()
     assert fit(pairs[:2], "frechet") is None  # two points: no line with a residual
 
 
+def test_beyond_a_bundles_own_range_the_pooled_calibration_predicts_where_it_reaches():
+    from s2r.gap.calibration import _with_pooled
+
+    own = fit([pair("a", f"d{i}", 0.9 - 0.2 * g, frechet=g) for i, g in enumerate([0.0, 1.0, 2.0, 3.0])], "frechet")
+    # every bundle's domains reach to gap 8: a line 0.8 - 0.1 g with residuals +-0.05 there
+    pooled = fit([pair("p", f"d{i}", 0.8 - 0.1 * g + r, frechet=g)
+                  for i, (g, r) in enumerate(zip([0.0, 4.0, 6.0, 8.0], [0.05, -0.05, -0.05, 0.05]))], "frechet")
+    cal = _with_pooled(own, pooled)
+    assert predict(cal, 1.5)["predicted_success"] == pytest.approx(0.6)  # inside its own range: its own line
+    beyond = predict(cal, 6.0)
+    assert beyond["predicted_success"] == pytest.approx(0.8 - 0.6, abs=0.02) and beyond["borrowed"]
+    assert "pooled calibration" in beyond["note"] and beyond["interval95"][1] - beyond["interval95"][0] > 0.1
+    far = predict(cal, 20.0)  # beyond every bundle's domains too: still not extrapolated
+    assert far["predicted_success"] is None and "outside the calibrated range" in far["note"]
+    assert _with_pooled(None, pooled)["borrowed"] and _with_pooled(own, None) == own
+
+
 def test_the_interval_is_the_lines_prediction_interval_wider_at_the_range_edge():
     # gaps 0..3, successes 0.9 - 0.2 g with residuals +-0.05: s = sqrt(4 * 0.05^2 / (4 - 2)) = 0.0707
     pairs = [pair("a", f"d{i}", 0.9 - 0.2 * g + r, frechet=g)

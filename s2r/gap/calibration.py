@@ -12,8 +12,9 @@ Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interv
 interval, 1.96 residual standard deviations widened by the gap's distance from the calibrated gaps' mean (a point
 near the range's edge is predicted from a line less sure there; the binomial noise of the measured rates is part of
 the residuals). One per bundle (its own pairs: a policy's robustness is its own), and a pooled one over every
-bundle, which a bundle without its own table can borrow; outside the calibrated range of the gap, no number is
-extrapolated.
+bundle, nested in each bundle's: it predicts (flagged ``borrowed``, with its wider interval) where a gap lies beyond
+the bundle's own domains but inside every bundle's, and a bundle without its own table borrows it whole. Outside
+the range of every calibrated domain, no number is extrapolated.
 """
 
 from __future__ import annotations
@@ -158,6 +159,12 @@ def predict(cal: dict, gap: float | None) -> dict:
     if gap is None or not np.isfinite(gap):
         return dict(predicted_success=None, note=f"no {cal['metric']} for this log")
     lo, hi = cal["gap_range"]
+    wider = cal.get("pooled")
+    if _outside(gap, lo, hi) and wider is not None and not _outside(gap, *wider["gap_range"]):
+        out = predict(wider, gap)
+        return dict(out, borrowed=True, note=f"{cal['metric']} {gap:.4g} lies outside this bundle's calibrated range "
+                    f"[{lo:.4g}, {hi:.4g}]: predicted from the pooled calibration over every bundle "
+                    f"({wider['pairs']} pairs), with its wider interval")
     if _outside(gap, lo, hi):
         return dict(predicted_success=None, note=f"{cal['metric']} {gap:.4g} lies outside the calibrated range "
                     f"[{lo:.4g}, {hi:.4g}]: not extrapolated")
@@ -204,12 +211,21 @@ def leave_one_domain_out(pairs: list[dict], metrics=METRICS) -> dict:
         m = picks[dom] = choose(train, metrics)
         pooled = fit(train, m)
         for p in (q for q in pairs if q["domain"] == dom):
-            cal = fit([q for q in train if q["policy"] == p["policy"]], m) or pooled
+            cal = _with_pooled(fit([q for q in train if q["policy"] == p["policy"]], m), pooled)
             pr = predict(cal, p["gap"].get(m)) if cal else dict(predicted_success=None, note="too few pairs")
             hit = pr["predicted_success"] is not None and abs(pr["predicted_success"] - p["success_rate"]) <= 0.10
             preds.append(dict(policy=p["policy"], domain=dom, metric=m, measured=p["success_rate"],
                               predicted=pr["predicted_success"], within_10=bool(hit), note=pr.get("note")))
     return dict(picks=picks, predictions=preds)
+
+
+def _with_pooled(own: dict | None, pooled: dict | None) -> dict | None:
+    """A bundle's calibration with the pooled one nested (``pooled``: it predicts where the bundle's own domains do
+    not reach but every bundle's do), or the pooled one itself, marked borrowed, where the bundle has too few pairs."""
+    if own is None:
+        return None if pooled is None else dict(pooled, borrowed=True,
+                                                note="pooled over every policy: too few pairs of its own")
+    return own if pooled is None else dict(own, pooled=pooled)
 
 
 LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_frechet", "log_ood")
@@ -227,11 +243,9 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
     top = [m for m, c in counts.items() if c == max(counts.values())] if counts else list(metrics)
     headline = min(top, key=lambda m: rank_score(scores[m]))
     hits = [p["within_10"] for p in lodo["predictions"]]
-    cals = {pol: fit([p for p in pairs if p["policy"] == pol], headline) for pol in sorted({p["policy"] for p in pairs})}
     pooled = fit(pairs, headline)
-    for pol, c in cals.items():
-        if c is None and pooled is not None:
-            cals[pol] = dict(pooled, borrowed=True, note="pooled over every policy: too few pairs of its own")
+    cals = {pol: _with_pooled(fit([p for p in pairs if p["policy"] == pol], headline), pooled)
+            for pol in sorted({p["policy"] for p in pairs})}
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
     # lodo_within_10; how many there were, and how the predictions that were made fared, beside it
