@@ -1,7 +1,7 @@
 """Env-steps/s of the whole training loop and of the rollouts alone, with K = 1 and 2 CPU workers, and stock
 ManiSkill PickCube-v1 rgb rollouts through the same vector env, in one run.
 
-    python scripts/bench_train.py [--updates 6] [--out results/bench_train_DATE.json]
+    python scripts/bench_train.py [--updates 6] [--repeats 3] [--out results/bench_train_DATE.json]
 
 "Rollouts alone" steps the workers with the scripted expert's actions, so its episodes have the training's
 shape (successes end them early: resets, and the randomizers' reconfiguration every 25 episodes, count as they
@@ -110,32 +110,58 @@ def policy_rollout_sps(k: int, tmp: Path, rollouts: int) -> float:
     return float(np.mean(sps[1:]))
 
 
-def main() -> None:
+def measure(k: int, args, tmp: Path) -> dict:
+    """One repeat of every figure with K workers."""
     from s2r.config import EnvConfig
     from s2r.envs.vector import make_vector_env
+
+    ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps, expert=True)
+    ro_random = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps // 4)
+    loop, loop_rollout, kl_stops = training_sps(k, args.updates, tmp)
+    own = policy_rollout_sps(k, tmp, args.updates)
+    pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 8)
+    return dict(rollout_only=ro, rollout_only_random_actions=ro_random, training_loop=loop,
+                rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro, policy_rollout_only=own,
+                loop_over_policy_rollout=loop / own, pickcube_rollout=pc, updates_stopped_at_target_kl=kl_stops)
+
+
+def summarize_repeats(reps: list[dict]) -> dict:
+    """The median of each figure over the repeats (a ratio's median is of the repeats' ratios), and every repeat."""
+    out = {key: float(np.median([r[key] for r in reps])) for key in reps[0]}
+    return dict(out, repeats=reps) if len(reps) > 1 else out
+
+
+def line(k: int, f: dict) -> str:
+    ratios = ", ".join(f"{r['loop_over_rollout']:.0%}" for r in f.get("repeats", []))
+    each = f" (repeats: {ratios})" if ratios else ""
+    return (f"K={k}: rollouts alone {f['rollout_only']:6.1f} steps/s (random actions, every episode to its limit: "
+            f"{f['rollout_only_random_actions']:.1f}) | training loop {f['training_loop']:6.1f} steps/s "
+            f"({f['loop_over_rollout']:.0%} of rollouts alone{each}; rollouts inside it {f['rollout_inside_loop']:.1f}; "
+            f"{f['updates_stopped_at_target_kl']:.0%} of its updates stopped at target_kl) | the loop's own rollouts "
+            f"alone (its policy acting, no updates) {f['policy_rollout_only']:6.1f} steps/s: the loop makes "
+            f"{f['loop_over_policy_rollout']:.0%} of them | PickCube-v1 rgb rollouts {f['pickcube_rollout']:6.1f} "
+            f"steps/s")
+
+
+def main() -> None:
+    from s2r.config import EnvConfig
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--updates", type=int, default=6)
     ap.add_argument("--steps", type=int, default=400, help="vector steps of the rollouts alone (>= 2 reconfigurations)")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="the K values to measure")
+    ap.add_argument("--repeats", type=int, default=1, help="measure every figure this many times in turn; medians")
     ap.add_argument("--out", type=Path, default=None, help="write the figures, command and commit as JSON here")
     args = ap.parse_args()
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for k in (1, 2):
-            ro = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps, expert=True)
-            ro_random = rollout_sps(lambda: make_vector_env(EnvConfig(), k), args.steps // 4)
-            loop, loop_rollout, kl_stops = training_sps(k, args.updates, Path(tmp))
-            own = policy_rollout_sps(k, Path(tmp), args.updates)
-            pc = rollout_sps(lambda: pickcube_venv(k), args.steps // 8)
-            res[k] = dict(rollout_only=ro, rollout_only_random_actions=ro_random, training_loop=loop,
-                          rollout_inside_loop=loop_rollout, loop_over_rollout=loop / ro,
-                          policy_rollout_only=own, loop_over_policy_rollout=loop / own, pickcube_rollout=pc,
-                          updates_stopped_at_target_kl=kl_stops)
-            print(f"K={k}: rollouts alone {ro:6.1f} steps/s (random actions, every episode to its limit: "
-                  f"{ro_random:.1f}) | training loop {loop:6.1f} steps/s ({loop / ro:.0%} of rollouts alone; rollouts "
-                  f"inside it {loop_rollout:.1f}; {kl_stops:.0%} of its updates stopped at target_kl) | the loop's own "
-                  f"rollouts alone (its policy acting, no updates) {own:6.1f} steps/s: the loop makes {loop / own:.0%} "
-                  f"of them | PickCube-v1 rgb rollouts {pc:6.1f} steps/s", flush=True)
+        for k in args.workers:
+            # the machine's speed drifts 20%+ between runs of one commit (docs/decisions.md, 2026-12-18): with
+            # --repeats the figures are measured in turn that many times and the medians kept, so one slow spell
+            # spoils one repeat's ratio, not the quoted one
+            reps = [measure(k, args, Path(tmp) / f"r{r}") for r in range(args.repeats)]
+            res[k] = summarize_repeats(reps)
+            print(line(k, res[k]), flush=True)
     print(json.dumps(res))
     if args.out:
         from s2r.io import write_json
