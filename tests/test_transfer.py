@@ -138,12 +138,18 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
                                                                                               "weak": -1.0}
     lodo = leave_one_domain_out(pairs, ("good", "noise"))
     assert len(lodo["predictions"]) == 12 and all(p["metric"] == "good" for p in lodo["predictions"])
-    # inside the other domains' range the line is exact; the two extreme domains lie outside it: not extrapolated
+    # inside each policy's other domains the line is exact; its extreme domains lie outside them, and there the
+    # pooled line predicts where every policy's domains together reach (both d0s at gap 0: with d0 out strong's
+    # own gaps start at 0.08, weak's at 0.2, all of them at 0.08, within the 10% margin; strong's d5 at 0.4, its
+    # own ending at 0.32, weak's at 0.8) and refuses beyond every domain (weak's d5 at 1.0): not extrapolated
     inside = [p for p in lodo["predictions"] if p["domain"] not in ("d0", "d5")]
-    assert all(p["within_10"] for p in inside)
-    assert all(p["predicted"] is None and "outside" in p["note"] for p in lodo["predictions"] if p not in inside)
-    assert res["headline"]["mmrv"] == 0.0 and res["headline"]["lodo_within_10"] == pytest.approx(8 / 12)
-    assert res["headline"]["lodo_refused"] == 4 and res["headline"]["lodo_within_10_of_predicted"] == 1.0
+    assert all(p["within_10"] and "pooled" not in (p["note"] or "") for p in inside)
+    edge = {(p["policy"], p["domain"]): p for p in lodo["predictions"] if p not in inside}
+    refused = edge.pop(("weak", "d5"))
+    assert refused["predicted"] is None and "outside the calibrated range" in refused["note"]
+    assert all(p["within_10"] and "pooled calibration" in p["note"] for p in edge.values())
+    assert res["headline"]["mmrv"] == 0.0 and res["headline"]["lodo_within_10"] == pytest.approx(11 / 12)
+    assert res["headline"]["lodo_refused"] == 1 and res["headline"]["lodo_within_10_of_predicted"] == 1.0
     assert set(res["calibrations"]) == {"weak", "strong"}
 
 
