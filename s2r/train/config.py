@@ -30,7 +30,7 @@ class TrainConfig:
     total_steps: int = 25_600
     """environment decisions of PPO fine-tuning (all workers together; demos not counted): the recipe's budget is
     fixed in demos, BC epochs and decisions, so a slower machine takes longer instead of training less (200
-    updates of 128; ~10 min here with the residual, ~30 min with the demos and cloning)"""
+    updates of 128; ~10 min here with the residual, ~40 min with the demos and cloning)"""
     num_envs: int = 2
     """CPU worker processes"""
     time_limit_min: float = 60.0
@@ -42,7 +42,9 @@ class TrainConfig:
     model: ModelFlags = field(default_factory=ModelConfig)
 
     # demonstrations and behaviour cloning
-    demo_episodes: int = 2500
+    demo_episodes: int = 5000
+    """expert episodes to clone (and for the BC term): the clone is most of the recipe's result, and it kept
+    improving up to 5,000 (docs/decisions.md, 2026-12-18 morning); ~10-16 min of the budget here"""
     demo_noise: float = 0.1
     """DART: in a share of the demo episodes (demo_noise_prob) the executed action is the expert's plus Gaussian
     noise of this std (normalized units; 0.1 = 1.5 cm a waypoint), the label stays the expert's clean action, so
