@@ -159,13 +159,12 @@ def predict(cal: dict, gap: float | None) -> dict:
     if gap is None or not np.isfinite(gap):
         return dict(predicted_success=None, note=f"no {cal['metric']} for this log")
     lo, hi = cal["gap_range"]
-    wider = cal.get("pooled")
-    if _outside(gap, lo, hi) and wider is not None and not _outside(gap, *wider["gap_range"]):
-        out = predict(wider, gap)
-        return dict(out, borrowed=True, note=f"{cal['metric']} {gap:.4g} lies outside this bundle's calibrated range "
-                    f"[{lo:.4g}, {hi:.4g}]: predicted from the pooled calibration over every bundle "
-                    f"({wider['pairs']} pairs), with its wider interval")
     if _outside(gap, lo, hi):
+        wider = cal.get("pooled")
+        if wider is not None and not _outside(gap, *wider["gap_range"]):
+            return dict(predict(wider, gap), borrowed=True, note=f"{cal['metric']} {gap:.4g} lies outside this "
+                        f"bundle's calibrated range [{lo:.4g}, {hi:.4g}]: predicted from the pooled calibration over "
+                        f"every bundle ({wider['pairs']} pairs), with its wider interval")
         return dict(predicted_success=None, note=f"{cal['metric']} {gap:.4g} lies outside the calibrated range "
                     f"[{lo:.4g}, {hi:.4g}]: not extrapolated")
     s = float(np.clip(cal["intercept"] + cal["slope"] * gap, 0, 1))
@@ -281,6 +280,9 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     if cal is None:
         return None
     mine = [p for p in pairs if p["policy"] == policy]
+    # no nested pooled line: the envelope of the bundle's own domains holds the fallback's metric too, so a gap
+    # beyond them is refused before the pooled line could be reached
+    cal = {k: v for k, v in cal.items() if k != "pooled"}
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 

@@ -44,7 +44,7 @@ class TrainConfig:
     # demonstrations and behaviour cloning
     demo_episodes: int = 5000
     """expert episodes to clone (and for the BC term): the clone is most of the recipe's result, and it kept
-    improving up to 5,000 (docs/decisions.md, 2026-12-18 morning); ~10-16 min of the budget here"""
+    improving up to 5,000 (docs/decisions.md, 2026-12-18 morning)"""
     demo_noise: float = 0.1
     """DART: in a share of the demo episodes (demo_noise_prob) the executed action is the expert's plus Gaussian
     noise of this std (normalized units; 0.1 = 1.5 cm a waypoint), the label stays the expert's clean action, so
