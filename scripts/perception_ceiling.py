@@ -6,7 +6,10 @@ mount's offset does not show in a frame that shows no part of the robot. Two mor
 one knows the mount's rotation (its translation unknown), one its translation (its rotation unknown): which part
 of the offset costs the grasps.
 
-    python scripts/perception_ceiling.py [--episodes 300] [--perceivers NAME ...] [--out results/...json]
+    python scripts/perception_ceiling.py [--episodes 300] [--perceivers NAME ...] [--profile P] [--out results/...json]
+
+``--profile`` (default ``full``, the target's) takes any profile or file, e.g. ``full`` with a narrower mount
+(``base: full`` and ``camera: {offset_xyz: [-0.003, 0.003]}``): what the ceiling would be on a better-calibrated arm.
 """
 
 from __future__ import annotations
@@ -64,8 +67,9 @@ class SeenThroughMount:
                                                                 q=real.q))
 
 
-def run(episodes: int, seen: bool, knows: str = "nothing") -> dict:
-    env = TrainObs(make_env(EnvConfig()))  # its obs["expert"] is the expert's action, from what it reads
+def run(episodes: int, seen: bool, knows: str = "nothing", profile: str = "full") -> dict:
+    # its obs["expert"] is the expert's action, from what it reads
+    env = TrainObs(make_env(EnvConfig(profile=profile)))
     if seen:
         env.expert.env = SeenThroughMount(env.unwrapped, knows)
     wins, offsets = 0, []
@@ -97,10 +101,11 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=300)
     ap.add_argument("--perceivers", nargs="+", choices=list(PERCEIVERS), default=["true_pose", "seen_through_mount"],
                     help="which experts to run (the split: seen_rotation_known seen_translation_known)")
+    ap.add_argument("--profile", default="full", help="the randomization the episodes run under (a name or a file)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    res = {k: run(args.episodes, *PERCEIVERS[k]) for k in args.perceivers}
+    res = {k: run(args.episodes, *PERCEIVERS[k], profile=args.profile) for k in args.perceivers}
     for k, r in res.items():
         mm = r.get("perceived_offset_mm_median")
         extra = f", the dice perceived {mm:.1f} mm off (median)" if mm is not None else ""
@@ -109,7 +114,8 @@ def main() -> None:
     if args.out:
         write_json(args.out, dict(command="python scripts/perception_ceiling.py " + " ".join(sys.argv[1:]),
                                   commit=git_commit(), date=time.strftime("%Y-%m-%d"),
-                                  machine=f"{os.cpu_count()} CPU cores", profile="full", seeds=f"{SEEDS.test.start}+",
+                                  machine=f"{os.cpu_count()} CPU cores", profile=args.profile,
+                                  seeds=f"{SEEDS.test.start}+",
                                   **res))
 
 
