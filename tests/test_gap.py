@@ -93,7 +93,9 @@ def test_slide_frames_are_the_open_commands_before_a_close():
 
 def test_the_misses_weighted_by_what_the_closed_loop_corrects():
     """rel_miss_fraction: 1 cm plus 20% of the commanded move (a 2 cm error on a 15 cm move is looked at again from
-    nearer; on a 3 cm slide it is a miss); late_miss_fraction: the frames from the slide on (slide, close, lift)."""
+    nearer; on a 3 cm slide it is a miss); late_miss_fraction: the frames from the slide on (slide, close, lift);
+    early_miss_fraction: the frames before it; weighted_miss_<w>: late + w * early."""
+    from s2r.gap.calibration import gap_values
     from s2r.gap.metrics import open_loop_agreement
 
     scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
@@ -107,5 +109,10 @@ def test_the_misses_weighted_by_what_the_closed_loop_corrects():
     assert ole["miss_fraction"] == pytest.approx(2 / 4)
     assert ole["rel_miss_fraction"] == pytest.approx(1 / 4)
     assert ole["late_miss_fraction"] == pytest.approx(1 / 3)  # the slide of slide, close and lift
+    assert ole["early_miss_fraction"] == pytest.approx(1.0)  # the descent, 2 cm off
+    v = gap_values(dict(open_loop_error=ole))
+    assert v["weighted_miss_0.0"] == pytest.approx(1 / 3) and v["weighted_miss_0.5"] == pytest.approx(1 / 3 + 0.5)
+    assert v["weighted_miss_1.0"] == pytest.approx(4 / 3)
     never = open_loop_agreement(policy[:1], logged[:1], scale)  # no slide, no close: no late frames
-    assert never["late_miss_fraction"] is None
+    assert never["late_miss_fraction"] is None and never["early_miss_fraction"] == pytest.approx(1.0)
+    assert gap_values(dict(open_loop_error=never))["weighted_miss_0.5"] is None

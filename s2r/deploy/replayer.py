@@ -364,7 +364,8 @@ class Replayer:
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "
                         "the frames whose logged command keeps the gripper open and the next one closes it; "
-                        "late_miss_fraction: the misses from the slide on (slide, close, lift); rel_miss_fraction: "
+                        "late_miss_fraction: the misses from the slide on (slide, close, lift); early_miss_fraction: "
+                        "the misses before it (the approach); rel_miss_fraction: "
                         f"the tolerance grown by {REL_TOLERANCE:g} of the commanded move"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:

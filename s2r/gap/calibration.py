@@ -47,10 +47,16 @@ LOG_SCALE = ("frechet", "ood", "open_loop_error", "position_error", "slide_error
 """metrics that also compete on a log10 scale (``log_<name>``): a policy that fails a domain outright errs by 10x
 what a working one does (a tcp 18 cm off against 2), and success, bounded at 0, is nearer linear in the log"""
 
+EARLY_WEIGHTS = tuple(round(0.1 * k, 1) for k in range(11))
+"""``weighted_miss_<w>`` = late_miss_fraction + w * early_miss_fraction, one metric per weight: a late miss (the
+slide, the close, the lift) is final, an early one (the approach) is looked at again from nearer and corrected in
+part, by how much depends on the policy and the look; the leave-one-domain-out loop picks w with the metric, on
+the other domains (0: late misses alone; 1: every miss alike; docs/decisions.md, 2026-12-18 late morning)"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
            "slide_miss_fraction",
-           *(f"log_{m}" for m in LOG_SCALE))
+           *(f"log_{m}" for m in LOG_SCALE), *(f"weighted_miss_{w}" for w in EARLY_WEIGHTS))
 
 
 def gap_values(gap: dict) -> dict:
@@ -61,15 +67,20 @@ def gap_values(gap: dict) -> dict:
              open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
              gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"),
              rel_miss_fraction=ole.get("rel_miss_fraction"), late_miss_fraction=ole.get("late_miss_fraction"),
+             early_miss_fraction=ole.get("early_miss_fraction"),
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"))
     return add_log_scale(v)
 
 
 def add_log_scale(values: dict) -> dict:
-    """``values`` with its LOG_SCALE metrics' log10 added where missing (pairs written before they existed)."""
+    """``values`` with the metrics derived from others added where missing (pairs written before they existed):
+    its LOG_SCALE metrics' log10 and the weighted misses (EARLY_WEIGHTS)."""
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
+    late, early = values.get("late_miss_fraction"), values.get("early_miss_fraction")
+    for w in EARLY_WEIGHTS:
+        values.setdefault(f"weighted_miss_{w}", None if late is None or early is None else float(late + w * early))
     return values
 
 
@@ -286,6 +297,6 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "envelope", "fit", "gap_values",
-           "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success", "rank_score",
-           "summarize"]
+__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "envelope",
+           "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success",
+           "rank_score", "summarize"]

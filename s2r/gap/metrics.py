@@ -117,7 +117,8 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     misses that weigh frames by what the closed loop can still correct (docs/decisions.md, 2026-12-18):
     ``rel_miss_fraction`` widens the tolerance by REL_TOLERANCE of the commanded move (an error on a long move is
     looked at again from nearer), ``late_miss_fraction`` counts the frames from the slide on (the slide, the close
-    and the lift: no later look corrects them)."""
+    and the lift: no later look corrects them), ``early_miss_fraction`` the frames before (the approach, which the
+    closed loop looks at again: the calibration weighs the two, ``weighted_miss_*``)."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
@@ -129,6 +130,7 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
                 rel_miss_fraction=float(rel.mean()),
                 late_miss_fraction=float(miss[late].mean()) if late.any() else None,
+                early_miss_fraction=float(miss[~late].mean()) if (~late).any() else None,
                 slide_frames=int(slide.sum()), slide_error_m=float(pos[slide].mean()) if slide.any() else None,
                 slide_miss_fraction=float(miss[slide].mean()) if slide.any() else None)
 
