@@ -203,3 +203,22 @@ def test_transfer_refuses_bad_input_in_one_line(bundle, tmp_path):
         r = run_cli("transfer", *args, "--out", str(tmp_path / "o"))
         lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
         assert r.returncode == 2 and len(lines) == 1 and match in lines[0], r.stderr
+
+
+def test_the_loop_chooses_the_weight_of_the_early_misses_with_the_metric():
+    """Success falls with late + 0.5 * early misses; late or early alone, or every miss alike, rank it worse: the
+    weighted misses are derived from the two fractions of each pair, and the loop picks w = 0.5 in every fold."""
+    rng = np.random.default_rng(1)
+    pairs = []
+    for pol in ("a", "b"):
+        for d in range(6):
+            late, early = rng.uniform(0.1, 0.5), rng.uniform(0.2, 0.9)
+            pairs.append(pair(pol, f"d{d}", 0.95 - 0.8 * (late + 0.5 * early), late_miss_fraction=late,
+                              early_miss_fraction=early))
+    metrics = ("late_miss_fraction", "early_miss_fraction", "weighted_miss_0.0", "weighted_miss_0.5",
+               "weighted_miss_1.0")
+    res = summarize(pairs, metrics=metrics)
+    assert res["pairs"][0]["gap"]["weighted_miss_0.5"] == pytest.approx(
+        pairs[0]["gap"]["late_miss_fraction"] + 0.5 * pairs[0]["gap"]["early_miss_fraction"])
+    assert set(res["headline"]["lodo_picks"].values()) == {"weighted_miss_0.5"}
+    assert res["headline"]["spearman_within"] == {"a": -1.0, "b": -1.0}
