@@ -67,7 +67,7 @@ class SeenThroughMount:
                                                                 q=real.q))
 
 
-def run(episodes: int, seen: bool, knows: str = "nothing", profile: str = "full") -> dict:
+def run(episodes: int, seen: bool, knows: str, profile: str) -> dict:
     # its obs["expert"] is the expert's action, from what it reads
     env = TrainObs(make_env(EnvConfig(profile=profile)))
     if seen:
@@ -101,7 +101,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=300)
     ap.add_argument("--perceivers", nargs="+", choices=list(PERCEIVERS), default=["true_pose", "seen_through_mount"],
                     help="which experts to run (the split: seen_rotation_known seen_translation_known)")
-    ap.add_argument("--profile", default="full", help="the randomization the episodes run under (a name or a file)")
+    ap.add_argument("--profile", default=EnvConfig().profile,
+                    help="the randomization the episodes run under (a name or a file)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)

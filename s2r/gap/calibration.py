@@ -69,10 +69,10 @@ def gap_values(gap: dict) -> dict:
              rel_miss_fraction=ole.get("rel_miss_fraction"), late_miss_fraction=ole.get("late_miss_fraction"),
              early_miss_fraction=ole.get("early_miss_fraction"),
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"))
-    return add_log_scale(v)
+    return add_derived(v)
 
 
-def add_log_scale(values: dict) -> dict:
+def add_derived(values: dict) -> dict:
     """``values`` with the metrics derived from others added where missing (pairs written before they existed):
     its LOG_SCALE metrics' log10 and the weighted misses (EARLY_WEIGHTS)."""
     for m in LOG_SCALE:
@@ -270,9 +270,9 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
     its figures, and the calibrations per policy and pooled. The same for the metrics a log without commanded
     actions has (``label_free``): each calibration carries that one as its ``fallback``. Each pair's gap gains its
-    log-scale metrics in place."""
+    derived metrics (log scale, weighted misses) in place."""
     for p in pairs:
-        add_log_scale(p["gap"])
+        add_derived(p["gap"])
     figures, lodo, cal = _verdict(pairs, metrics)
     cals, label_free = cal["per_policy"], None
     free = [m for m in metrics if m in LABEL_FREE]
@@ -297,6 +297,6 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_log_scale", "choose", "envelope",
+__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_derived", "choose", "envelope",
            "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success",
            "rank_score", "summarize"]
