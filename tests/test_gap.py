@@ -116,3 +116,38 @@ def test_the_misses_weighted_by_what_the_closed_loop_corrects():
     never = open_loop_agreement(policy[:1], logged[:1], scale)  # no slide, no close: no late frames
     assert never["late_miss_fraction"] is None and never["early_miss_fraction"] == pytest.approx(1.0)
     assert gap_values(dict(open_loop_error=never))["weighted_miss_0.5"] is None
+
+
+def test_pad_misses_resolve_the_error_on_the_gripper_axes_by_hand():
+    """A pad miss: > 1 cm across the pads (tcp x) or in height (tcp z), > CLOSING_SLACK_M along the closing axis
+    (tcp y), with the tcp's orientation from the frame's joint states; frames without one are not counted."""
+    from s2r.contract import GRIPPER
+    from s2r.gap.calibration import gap_values
+    from s2r.gap.metrics import CLOSING_SLACK_M, open_loop_agreement, pad_misses
+
+    assert CLOSING_SLACK_M == pytest.approx((GRIPPER.stroke - 0.02) / 2)  # 3.25 cm each side of a 2 cm dice
+    down = np.array([0.0, 1.0, 0.0, 0.0])  # tcp pointing down: x along base x, y along -y, z along -z
+    yawed = np.array([0.0, np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])  # the same, turned 90 deg about base z
+    err = np.array([[0.02, 0.0, 0.0], [0.0, 0.02, 0.0], [0.0, 0.0, 0.015], [0.0, 0.04, 0.0]])
+    assert pad_misses(err, np.repeat(down[None], 4, 0)).tolist() == [True, False, True, True]
+    # yawed by 90 deg, base x is the closing axis: 2 cm there is closed away, 2 cm along base y is across the pads
+    assert pad_misses(err[:2], np.repeat(yawed[None], 2, 0)).tolist() == [False, True]
+
+    scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
+    logged = np.zeros((4, 7))
+    logged[:, -1] = [1, 1, -1, -1]  # approach, slide, close, lift
+    policy = logged.copy()
+    policy[0, 1] = 0.02  # along the closing axis: an isotropic miss, not a pad miss
+    policy[1, 0] = 0.02  # across the pads on the slide: both
+    policy[3, 1] = 0.02  # along the closing axis on a frame without joint states
+    quat = np.repeat(down[None], 4, 0)
+    quat[3] = np.nan
+    ole = open_loop_agreement(policy, logged, scale, tcp_quat=quat)
+    assert ole["miss_fraction"] == pytest.approx(3 / 4) and ole["late_miss_fraction"] == pytest.approx(2 / 3)
+    assert ole["pad_miss_fraction"] == pytest.approx(1 / 3)  # of the 3 frames with joint states
+    assert ole["late_pad_miss_fraction"] == pytest.approx(1 / 2) and ole["early_pad_miss_fraction"] == 0.0
+    v = gap_values(dict(open_loop_error=ole))
+    assert v["weighted_pad_miss_0.5"] == pytest.approx(0.5) and v["weighted_pad_miss_1.0"] == pytest.approx(0.5)
+    blind = open_loop_agreement(policy, logged, scale)  # no joint states at all: no pad misses, said as None
+    assert blind["pad_miss_fraction"] is None
+    assert gap_values(dict(open_loop_error=blind))["weighted_pad_miss_0.5"] is None

@@ -13,6 +13,7 @@ from typing import Optional
 import numpy as np
 import torch
 
+from s2r import contract
 from s2r.gap import ColorStats, OODScorer
 from s2r.progress import tqdm
 
@@ -59,6 +60,8 @@ class TopicAccumulators:
     """why frames failed: reason -> count"""
     state_lags: list = field(default_factory=list)
     """per frame, ns between it and the JointState that gave the policy its state (-1: none; sim mean used)"""
+    tcp_quat: list = field(default_factory=list)
+    """per frame, the tcp orientation (w x y z) that state holds; NaN where the sim mean was used"""
 
     def fail(self, e: Exception) -> None:
         self.failed_frames += 1
@@ -176,6 +179,10 @@ class Replayer:
         # the robot's own state where the log's JointState gives it, else the sim reference's mean
         states, lags = self.joints.states([t for t, _ in times], self.state.numpy())
         acc.state_lags.extend(lags.tolist())
+        qw = contract.STATE.index("tcp_pose.qw")
+        quat = states[:, qw:qw + 4].astype(np.float64)
+        quat[lags < 0] = np.nan
+        acc.tcp_quat.extend(quat)
         # the plain interpreter: the profiling executor's first calls (per batch shape) cost more than a replay's
         # whole inference on a short log
         with torch.no_grad(), torch.jit.optimized_execution(False):
@@ -356,17 +363,20 @@ class Replayer:
         near = np.abs(keys[idx] - times) <= 50_000_000
         if not near.any():
             return dict(note=f"{len(logged)} logged actions, none within 50 ms of a frame")
-        from s2r.gap.metrics import MISS_TOLERANCE_M, REL_TOLERANCE, open_loop_agreement
+        from s2r.gap.metrics import CLOSING_SLACK_M, MISS_TOLERANCE_M, REL_TOLERANCE, open_loop_agreement
 
         L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
-        ole = open_loop_agreement(A[near], L, self.scale)
+        quat = np.asarray(acc.tcp_quat[-len(A):], np.float64)[near]
+        ole = open_loop_agreement(A[near], L, self.scale, tcp_quat=quat)
         return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "
                         "the frames whose logged command keeps the gripper open and the next one closes it; "
                         "late_miss_fraction: the misses from the slide on (slide, close, lift); early_miss_fraction: "
                         "the misses before it (the approach); rel_miss_fraction: "
-                        f"the tolerance grown by {REL_TOLERANCE:g} of the commanded move"}
+                        f"the tolerance grown by {REL_TOLERANCE:g} of the commanded move; pad_*: the same on the "
+                        f"gripper's axes ({MISS_TOLERANCE_M * 100:g} cm across the pads and in height, "
+                        f"{CLOSING_SLACK_M * 100:.2g} cm along the closing axis), on the frames with joint states"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure

@@ -51,12 +51,14 @@ EARLY_WEIGHTS = tuple(round(0.1 * k, 1) for k in range(11))
 """``weighted_miss_<w>`` = late_miss_fraction + w * early_miss_fraction, one metric per weight: a late miss (the
 slide, the close, the lift) is final, an early one (the approach) is looked at again from nearer and corrected in
 part, by how much depends on the policy and the look; the leave-one-domain-out loop picks w with the metric, on
-the other domains (0: late misses alone; 1: every miss alike; docs/decisions.md, 2026-12-18 late morning)"""
+the other domains (0: late misses alone; 1: every miss alike; docs/decisions.md, 2026-12-18 late morning);
+``weighted_pad_miss_<w>`` the same of the pad misses (the error on the gripper's axes: s2r.gap.metrics.pad_misses)"""
 
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
-           "slide_miss_fraction",
-           *(f"log_{m}" for m in LOG_SCALE), *(f"weighted_miss_{w}" for w in EARLY_WEIGHTS))
+           "slide_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction",
+           *(f"log_{m}" for m in LOG_SCALE), *(f"weighted_miss_{w}" for w in EARLY_WEIGHTS),
+           *(f"weighted_pad_miss_{w}" for w in EARLY_WEIGHTS))
 
 
 def gap_values(gap: dict) -> dict:
@@ -67,7 +69,9 @@ def gap_values(gap: dict) -> dict:
              open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
              gripper_disagreement=ole.get("gripper_disagreement"), miss_fraction=ole.get("miss_fraction"),
              rel_miss_fraction=ole.get("rel_miss_fraction"), late_miss_fraction=ole.get("late_miss_fraction"),
-             early_miss_fraction=ole.get("early_miss_fraction"),
+             early_miss_fraction=ole.get("early_miss_fraction"), pad_miss_fraction=ole.get("pad_miss_fraction"),
+             late_pad_miss_fraction=ole.get("late_pad_miss_fraction"),
+             early_pad_miss_fraction=ole.get("early_pad_miss_fraction"),
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"))
     return add_derived(v)
 
@@ -78,9 +82,11 @@ def add_derived(values: dict) -> dict:
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
-    late, early = values.get("late_miss_fraction"), values.get("early_miss_fraction")
-    for w in EARLY_WEIGHTS:
-        values.setdefault(f"weighted_miss_{w}", None if late is None or early is None else float(late + w * early))
+    for kind in ("", "pad_"):
+        late, early = values.get(f"late_{kind}miss_fraction"), values.get(f"early_{kind}miss_fraction")
+        for w in EARLY_WEIGHTS:
+            values.setdefault(f"weighted_{kind}miss_{w}",
+                              None if late is None or early is None else float(late + w * early))
     return values
 
 

@@ -12,6 +12,9 @@
   against the logged one on the same frame, as a mean error, a tcp position error in metres, the share of frames
   whose open/close decision differs, and the share of *misses* (position off by more than ``MISS_TOLERANCE_M`` or
   the gripper decision wrong): a closed-loop grasp fails on one bad decision near the dice, not on the mean.
+  Where the log's joint states give the tcp's orientation, also the *pad misses*: the same error resolved on the
+  gripper's axes, with the tolerance the fingers have along each (tight across the pads and in height, the open
+  stroke's slack along the closing axis).
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from __future__ import annotations
 from typing import Optional
 
 import numpy as np
+
+from s2r.contract import GRIPPER
 
 
 def _sqrtm_psd(a: np.ndarray) -> np.ndarray:
@@ -106,10 +111,13 @@ def action_gap(real: np.ndarray, sim: np.ndarray, names: Optional[list[str]] = N
 MISS_TOLERANCE_M = 0.01
 REL_TOLERANCE = 0.2
 """rel_miss_fraction's tolerance grows by this share of the commanded move's length (m per m)"""
+CLOSING_SLACK_M = (GRIPPER.stroke - 2 * MISS_TOLERANCE_M) / 2
+"""the pad misses' tolerance along the fingers' closing axis (tcp y): the open fingers straddle the default dice
+with this much to spare on either side, so an error along it is closed away, not missed"""
 
 
 def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarray,
-                        tolerance_m: float = MISS_TOLERANCE_M) -> dict:
+                        tolerance_m: float = MISS_TOLERANCE_M, tcp_quat: Optional[np.ndarray] = None) -> dict:
     """Policy vs logged actions on the same frames (in time order), both in physical units (m, rad, gripper
     command) with the contract's action layout (ee.dx..drz, gripper): per-dimension mean error over the action
     scale, the tcp position error (m), the gripper decisions' disagreement and the miss fraction; and the same
@@ -118,7 +126,9 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     ``rel_miss_fraction`` widens the tolerance by REL_TOLERANCE of the commanded move (an error on a long move is
     looked at again from nearer), ``late_miss_fraction`` counts the frames from the slide on (the slide, the close
     and the lift: no later look corrects them), ``early_miss_fraction`` the frames before (the approach, which the
-    closed loop looks at again: the calibration weighs the two, ``weighted_miss_*``)."""
+    closed loop looks at again: the calibration weighs the two, ``weighted_miss_*``). With the frames' tcp
+    orientation (``tcp_quat``, w x y z, from the log's joint states; NaN rows where a frame had none) the same three
+    are also counted as *pad misses* (``pad_*``, see ``pad_misses``)."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
@@ -126,13 +136,43 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     slide = slide_frames(logged[:, -1])
     late = slide | (logged[:, -1] < 0)
     rel = (pos > tolerance_m + REL_TOLERANCE * np.linalg.norm(logged[:, :3], axis=1)) | grip
-    return dict(per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
+    pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m)
+    return dict(**pad, per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
                 rel_miss_fraction=float(rel.mean()),
                 late_miss_fraction=float(miss[late].mean()) if late.any() else None,
                 early_miss_fraction=float(miss[~late].mean()) if (~late).any() else None,
                 slide_frames=int(slide.sum()), slide_error_m=float(pos[slide].mean()) if slide.any() else None,
                 slide_miss_fraction=float(miss[slide].mean()) if slide.any() else None)
+
+
+def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
+    none = dict(pad_miss_fraction=None, late_pad_miss_fraction=None, early_pad_miss_fraction=None)
+    if tcp_quat is None:
+        return none
+    known = np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
+    if not known.any():
+        return none
+    miss = pad_misses(policy[known, :3] - logged[known, :3], np.asarray(tcp_quat)[known], tolerance_m) | grip[known]
+    late = late[known]
+    return dict(pad_miss_fraction=float(miss.mean()),
+                late_pad_miss_fraction=float(miss[late].mean()) if late.any() else None,
+                early_pad_miss_fraction=float(miss[~late].mean()) if (~late).any() else None)
+
+
+def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
+    """Per frame, whether a tcp target error (base frame, m) misses the way the fingers do: more than
+    ``tolerance_m`` across the pads (tcp x) or in height (tcp z), more than CLOSING_SLACK_M along the closing axis
+    (tcp y). The isotropic miss counts a centimetre along the closing axis, which the open fingers close away,
+    as much as one across the pads, which puts the dice beside them."""
+    w, x, y, z = np.asarray(tcp_quat, np.float64).T
+    # the tcp's axes in the base frame (the columns of its rotation matrix), then the error along each
+    ax = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], 1)
+    ay = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], 1)
+    az = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], 1)
+    e = np.asarray(err_base, np.float64)
+    ex, ey, ez = (np.abs((e * a).sum(1)) for a in (ax, ay, az))
+    return (ex > tolerance_m) | (ez > tolerance_m) | (ey > CLOSING_SLACK_M)
 
 
 def slide_frames(gripper: np.ndarray) -> np.ndarray:
