@@ -486,6 +486,8 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
     assert t["state"]["source"] == "/joint_states" and t["state"]["frames_without"] == 0
     ol = t["gap"]["open_loop_error"]
     assert ol["frames"] >= 2 and ol["mean"] < 0.01 * 2, ol
+    # the pad misses need the tcp's orientation, which the logged joint states give on every frame
+    assert ol["miss_fraction"] == 0.0 and ol["pad_miss_fraction"] == 0.0, ol
 
 
 def test_empty_compressed_frames_are_named_not_left_to_opencv():
