@@ -35,7 +35,8 @@ class TransferConfig:
     """domain names (docs/domains.md), profile names or domain files"""
     out: Path
     episodes: int = 100
-    """closed-loop episodes per (policy, domain)"""
+    """closed-loop episodes per (policy, domain); a finished pair with fewer is topped up (only the seeds after
+    its own run), one with more keeps them"""
     seed: int = SEEDS.test.start
     """closed-loop episode k runs on seed + k"""
     log_episodes: int = 8
@@ -135,6 +136,8 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     out = Path(cfg.out)
     path = out / "pairs" / f"{pname}__{dname}.json"
     old = json.loads(path.read_text()) if path.exists() else None
+    if old is not None and old["episodes"] < cfg.episodes:
+        old = _top_up(cfg, Path(policy), old, path, out / "eval" / f"{pname}__{dname}.json")
     if old is not None and not set(gap_values({})) - set(old["gap"]):
         return old
     rep_dir = out / "replay" / f"{pname}__{dname}"
@@ -149,11 +152,47 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     evaluate(EvalConfig(out=ev_path, policy=Path(policy), episodes=cfg.episodes, seed=cfg.seed, profile=domain,
                         num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, video_episodes=1, ray=cfg.ray,
                         video=out / "videos" / f"{pname}__{dname}" if cfg.video and not cfg.ray else None))
+    pair = dict(policy=pname, bundle=str(policy), domain=dname, domain_source=domain, gap=gap, seed=cfg.seed,
+                log=str(log), log_episodes=cfg.log_episodes, log_size=size, **_success(json.loads(ev_path.read_text())))
+    write_json(path, pair)
+    return pair
+
+
+def _success(ev: dict) -> dict:
+    return dict(success_rate=ev["success_rate"], successes=int(sum(ev["successes"])), episodes=ev["episodes"],
+                success_ci95=ev["success_ci95"])
+
+
+def _merge(ev: dict, add: dict) -> dict:
+    """Two evaluations of consecutive seed ranges as one."""
+    from s2r.evaluate import wilson_interval
+
+    merged = {**ev, **{k: ev[k] + add[k] for k in ("returns", "lengths", "successes")}}
+    n, wins = len(merged["successes"]), int(sum(merged["successes"]))
+    merged.update(episodes=n, success_rate=wins / n, success_ci95=list(wilson_interval(wins, n)),
+                  mean_return=sum(merged["returns"]) / n)
+    return merged
+
+
+def _top_up(cfg: TransferConfig, policy: Path, old: dict, path: Path, ev_path: Path) -> dict:
+    """A finished pair asked for more episodes than it has: only the seeds after its last run, merged into its
+    evaluation (episode k is seed + k whatever the batch, so the merged one is the evaluation of them all)."""
+    from s2r.evaluate import EvalConfig
+    from s2r.evaluate import run as evaluate
+
+    if old["seed"] != cfg.seed:
+        raise UserError(f"{path}: its episodes start at seed {old['seed']}, not --seed {cfg.seed}: "
+                        "top it up with its own seed or use another --out")
     ev = json.loads(ev_path.read_text())
-    pair = dict(policy=pname, bundle=str(policy), domain=dname, domain_source=domain, gap=gap,
-                success_rate=ev["success_rate"], successes=int(sum(ev["successes"])), episodes=ev["episodes"],
-                success_ci95=ev["success_ci95"], seed=cfg.seed, log=str(log), log_episodes=cfg.log_episodes,
-                log_size=size)
+    if ev["episodes"] < cfg.episodes:  # (else a run killed after the merge, before the pair was written)
+        more = ev_path.with_name(f"{ev_path.stem}__from_{cfg.seed + ev['episodes']}.json")
+        evaluate(EvalConfig(out=more, policy=policy, episodes=cfg.episodes - ev["episodes"],
+                            seed=cfg.seed + ev["episodes"], profile=old["domain_source"], num_envs=cfg.num_envs,
+                            torch_threads=cfg.torch_threads, ray=cfg.ray))
+        ev = _merge(ev, json.loads(more.read_text()))
+        write_json(ev_path, ev)
+        more.unlink()
+    pair = dict(old, **_success(ev))
     write_json(path, pair)
     return pair
 

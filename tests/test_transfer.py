@@ -185,6 +185,18 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     again = json.loads(kept.read_text())
     assert "late_miss_fraction" in again["gap"] and again["success_rate"] == old["success_rate"]
     assert (out / "eval" / "policy__grey_dice.json").stat().st_mtime == ev_mtime
+    # more episodes asked of finished pairs: only the seeds after theirs run, merged; the gap is kept
+    before = json.loads((out / "eval" / "policy__mine.json").read_text())
+    rep_mtime = (out / "replay" / "policy__mine" / "report.json").stat().st_mtime
+    r = run_cli(*args[:-5], "3", *args[-4:], timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    after = json.loads((out / "eval" / "policy__mine.json").read_text())
+    assert after["episodes"] == 3 and after["successes"][:2] == before["successes"] and len(after["lengths"]) == 3
+    assert after["success_rate"] == pytest.approx(sum(after["successes"]) / 3)
+    assert json.loads((out / "pairs" / "policy__mine.json").read_text())["episodes"] == 3
+    assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
+    assert sorted(p.name for p in (out / "eval").iterdir()) == [f"policy__{d}.json" for d in
+                                                               ("grey_dice", "mine", "overexposed")]
     cal = json.loads((pol / "calibration.json").read_text())
     assert cal["metric"] == res["headline"]["metric"] and cal["pairs"] == 3
     # the gap logs are at the policy's own size: the domain's sensor effects as the closed loop sees them
