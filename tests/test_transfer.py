@@ -94,6 +94,10 @@ def test_a_log_without_commanded_actions_is_predicted_from_the_label_free_fallba
     without = predicted_success(cal, dict(frechet=2.0, open_loop_error=dict(note="no logged action topic")))
     assert without["metric"] == "frechet" and "needs the commanded actions" in without["note"]
     assert without["predicted_success"] == pytest.approx(cal["fallback"]["intercept"] + 2.0 * cal["fallback"]["slope"])
+    # a pad-miss headline also needs the joint states: a log with the commands but none says so
+    no_joints = predicted_success(dict(cal, metric="weighted_pad_miss_0.2"), dict(frechet=2.0, open_loop_error=dict(
+        mean=0.065, late_miss_fraction=0.2, early_miss_fraction=0.5, pad_miss_fraction=None)))
+    assert no_joints["metric"] == "frechet" and "the commanded actions and the joint states" in no_joints["note"]
 
 
 def test_the_fallback_refuses_a_log_that_another_label_free_metric_shows_unlike_every_domain():

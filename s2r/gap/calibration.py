@@ -100,7 +100,8 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
     values = gap_values(gap)
     fb = calibration.get("fallback")
     if values.get(calibration["metric"]) is None and fb is not None:
-        why = (f"no {calibration['metric']} for this log (it needs the commanded actions): predicted from "
+        needs = "the commanded actions" + (" and the joint states" if "pad_" in calibration["metric"] else "")
+        why = (f"no {calibration['metric']} for this log (it needs {needs}): predicted from "
                f"{fb['metric']}, the best metric without them")
         out = _outside_envelope(fb, values) or predict(fb, values.get(fb["metric"]))
         return dict(out, note=why + (f"; {out['note']}" if out.get("note") else ""))
