@@ -47,6 +47,14 @@ class EvalConfig:
     same per-episode outcomes as a local run (needs `pip install 's2r[ray]'`)"""
     ray_cpus: int = 0
     """CPUs of a local Ray cluster (0: all)"""
+    episodes_per_worker: Optional[int] = None
+    """fresh workers after this many episodes each (default: RT_EPISODES_PER_WORKER under a path-traced shader,
+    else never); the outcomes do not change, as episode k's scene and actions are functions of its seed alone"""
+
+
+RT_EPISODES_PER_WORKER = 100
+"""on lavapipe, after ~145 path-traced episodes in one process every frame gets 10-20x slower (LLVM compiling in
+each render; the same seeds in a fresh process run at the usual speed: docs/domains.md, 2026-12-18)"""
 
 
 def agent_policy(agent):
@@ -139,7 +147,6 @@ def _policy_and_env(cfg: EvalConfig):
 def run(cfg: EvalConfig) -> dict:
     import torch
 
-    from s2r.envs.vector import make_vector_env
     from s2r.errors import UserError
     from s2r.io import write_json
 
@@ -160,14 +167,7 @@ def run(cfg: EvalConfig) -> dict:
 
         res = evaluate_on_ray(cfg, env)
     else:
-        envs = make_vector_env(env, cfg.num_envs)
-        try:
-            film = _Filming(cfg, envs, env) if cfg.video is not None else None
-            res = evaluate(policy, envs, cfg.episodes, cfg.seed, desc="eval", on_reel=film)
-            if film is not None:
-                film.close()
-        finally:
-            envs.close()
+        res = _local_rollouts(cfg, policy, env)
     lo, hi = wilson_interval(sum(res["successes"]), len(res["successes"]))
     out = dict(source=source, profile=env.profile, episodes=cfg.episodes, seed=cfg.seed,
                success_rate=res["success_rate"], success_ci95=[lo, hi], returns=res["returns"],
@@ -177,6 +177,33 @@ def run(cfg: EvalConfig) -> dict:
           f"(95% interval {lo:.1%} - {hi:.1%}) on seeds {cfg.seed} - {cfg.seed + cfg.episodes - 1}")
     return dict(out=str(cfg.out), success_rate=out["success_rate"], success_ci95=[lo, hi],
                 mean_return=out["mean_return"])
+
+
+def _local_rollouts(cfg: EvalConfig, policy, env) -> dict:
+    """The episodes on local workers, in runs of ``episodes_per_worker`` each on fresh ones (filmed in the first)."""
+    from s2r.envs.vector import make_vector_env
+
+    per = cfg.episodes_per_worker or (RT_EPISODES_PER_WORKER if _path_traced(env.profile) else cfg.episodes)
+    step = max(1, per) * cfg.num_envs
+    parts = []
+    for first in range(0, cfg.episodes, step):
+        envs = make_vector_env(env, cfg.num_envs)
+        try:
+            film = _Filming(cfg, envs, env) if cfg.video is not None and first == 0 else None
+            parts.append(evaluate(policy, envs, min(step, cfg.episodes - first), cfg.seed + first, desc="eval",
+                                  on_reel=film))
+            if film is not None:
+                film.close()
+        finally:
+            envs.close()
+    merged = {k: sum((p[k] for p in parts), []) for k in ("returns", "lengths", "successes")}
+    return dict(merged, success_rate=float(np.mean(merged["successes"])))
+
+
+def _path_traced(profile) -> bool:
+    from s2r.randomizers.profiles import resolve
+
+    return profile is not None and str(resolve(profile)[2].get("shader", "")).startswith("rt")
 
 
 class _Filming:

@@ -95,18 +95,22 @@ def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_e
     for name, flag, path, seed, episodes, workers in (
             ("checkpoint", "--checkpoint", bundle.parent / "ckpt.pt", first, n, 2),
             ("bundle", "--policy", bundle, first, n, 2),
-            ("alone", "--checkpoint", bundle.parent / "ckpt.pt", first + k, 1, 1)):
+            ("alone", "--checkpoint", bundle.parent / "ckpt.pt", first + k, 1, 1),
+            ("recycled", "--checkpoint", bundle.parent / "ckpt.pt", first, n, 2)):
         out = tmp_path / f"{name}.json"
         # filming must not change an episode: the bundle's 2-worker run and the alone run are filmed
-        film = ["--video", str(tmp_path / f"video_{name}")] if name != "checkpoint" else []
+        film = ["--video", str(tmp_path / f"video_{name}")] if name in ("bundle", "alone") else []
+        # fresh workers after every 2 episodes each (a path-traced evaluation: every 100): the same episodes
+        fresh = ["--episodes-per-worker", "2"] if name == "recycled" else []
         r = run_cli("eval", flag, str(path), "--episodes", str(episodes), "--seed", str(seed), "--num-envs",
-                    str(workers), "--out", str(out), *film)
+                    str(workers), "--out", str(out), *film, *fresh)
         assert r.returncode == 0, r.stderr[-3000:]
         assert "95% interval" in r.stdout
         runs[name] = json.loads(out.read_text())
     a, b, alone = runs["checkpoint"], runs["bundle"], runs["alone"]
     assert a["successes"] == b["successes"] and a["lengths"] == b["lengths"]
     assert np.allclose(a["returns"], b["returns"], atol=1e-4)
+    assert runs["recycled"]["returns"] == a["returns"] and runs["recycled"]["successes"] == a["successes"]
     # the same episode bit for bit: each evaluated episode gets a scene of its own, as the one run alone does (the
     # physics engine's contact state from a worker's earlier episodes had moved returns by 1e-7 and flipped 1 grasp
     # in 10), and the policy sees each worker's observation alone (no batch rounding)
