@@ -168,10 +168,8 @@ def run(cfg: EvalConfig) -> dict:
         res = evaluate_on_ray(cfg, env)
     else:
         res = _local_rollouts(cfg, policy, env)
-    lo, hi = wilson_interval(sum(res["successes"]), len(res["successes"]))
-    out = dict(source=source, profile=env.profile, episodes=cfg.episodes, seed=cfg.seed,
-               success_rate=res["success_rate"], success_ci95=[lo, hi], returns=res["returns"],
-               lengths=res["lengths"], successes=res["successes"], mean_return=float(np.mean(res["returns"])))
+    out = report(res, source=source, profile=env.profile, seed=cfg.seed)
+    lo, hi = out["success_ci95"]
     write_json(cfg.out, out)
     print(f"success {sum(res['successes'])}/{cfg.episodes} = {res['success_rate']:.1%} "
           f"(95% interval {lo:.1%} - {hi:.1%}) on seeds {cfg.seed} - {cfg.seed + cfg.episodes - 1}")
@@ -196,8 +194,22 @@ def _local_rollouts(cfg: EvalConfig, policy, env) -> dict:
                 film.close()
         finally:
             envs.close()
+    return merge_runs(parts)
+
+
+def merge_runs(parts: list[dict]) -> dict:
+    """Runs on consecutive seed ranges, in order, as one (episode k is seed + k whatever the run)."""
     merged = {k: sum((p[k] for p in parts), []) for k in ("returns", "lengths", "successes")}
     return dict(merged, success_rate=float(np.mean(merged["successes"])))
+
+
+def report(res: dict, source: str, profile, seed: int) -> dict:
+    """The evaluation's JSON: the episodes' outcomes with their rate's Wilson interval and the mean return."""
+    return dict(source=source, profile=profile, episodes=len(res["successes"]), seed=seed,
+                success_rate=res["success_rate"], success_ci95=list(wilson_interval(sum(res["successes"]),
+                                                                                   len(res["successes"]))),
+                returns=res["returns"], lengths=res["lengths"], successes=res["successes"],
+                mean_return=float(np.mean(res["returns"])))
 
 
 def _path_traced(profile) -> bool:

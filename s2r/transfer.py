@@ -128,7 +128,7 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     """One (policy, domain): its gap through s2r replay and its success through s2r eval; written to pairs/."""
     from s2r.deploy.replay import ReplayConfig
     from s2r.deploy.replay import run as replay
-    from s2r.evaluate import EvalConfig
+    from s2r.evaluate import EvalConfig, merge_runs, report
     from s2r.evaluate import run as evaluate
     from s2r.gap.calibration import gap_values
 
@@ -163,21 +163,10 @@ def _success(ev: dict) -> dict:
                 success_ci95=ev["success_ci95"])
 
 
-def _merge(ev: dict, add: dict) -> dict:
-    """Two evaluations of consecutive seed ranges as one."""
-    from s2r.evaluate import wilson_interval
-
-    merged = {**ev, **{k: ev[k] + add[k] for k in ("returns", "lengths", "successes")}}
-    n, wins = len(merged["successes"]), int(sum(merged["successes"]))
-    merged.update(episodes=n, success_rate=wins / n, success_ci95=list(wilson_interval(wins, n)),
-                  mean_return=sum(merged["returns"]) / n)
-    return merged
-
-
 def _top_up(cfg: TransferConfig, policy: Path, old: dict, path: Path, ev_path: Path) -> dict:
     """A finished pair asked for more episodes than it has: only the seeds after its last run, merged into its
     evaluation (episode k is seed + k whatever the batch, so the merged one is the evaluation of them all)."""
-    from s2r.evaluate import EvalConfig
+    from s2r.evaluate import EvalConfig, merge_runs, report
     from s2r.evaluate import run as evaluate
 
     if old["seed"] != cfg.seed:
@@ -189,7 +178,7 @@ def _top_up(cfg: TransferConfig, policy: Path, old: dict, path: Path, ev_path: P
         evaluate(EvalConfig(out=more, policy=policy, episodes=cfg.episodes - ev["episodes"],
                             seed=cfg.seed + ev["episodes"], profile=old["domain_source"], num_envs=cfg.num_envs,
                             torch_threads=cfg.torch_threads, ray=cfg.ray))
-        ev = _merge(ev, json.loads(more.read_text()))
+        ev = report(merge_runs([ev, json.loads(more.read_text())]), ev["source"], ev["profile"], ev["seed"])
         write_json(ev_path, ev)
         more.unlink()
     pair = dict(old, **_success(ev))

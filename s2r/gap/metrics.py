@@ -139,11 +139,14 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m)
     return dict(**pad, per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
-                rel_miss_fraction=float(rel.mean()),
-                late_miss_fraction=float(miss[late].mean()) if late.any() else None,
-                early_miss_fraction=float(miss[~late].mean()) if (~late).any() else None,
-                slide_frames=int(slide.sum()), slide_error_m=float(pos[slide].mean()) if slide.any() else None,
-                slide_miss_fraction=float(miss[slide].mean()) if slide.any() else None)
+                rel_miss_fraction=float(rel.mean()), late_miss_fraction=_mean_over(miss, late),
+                early_miss_fraction=_mean_over(miss, ~late), slide_frames=int(slide.sum()),
+                slide_error_m=_mean_over(pos, slide), slide_miss_fraction=_mean_over(miss, slide))
+
+
+def _mean_over(x: np.ndarray, frames: np.ndarray) -> Optional[float]:
+    """The mean of ``x`` on the selected frames; None where none is selected."""
+    return float(x[frames].mean()) if frames.any() else None
 
 
 def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
@@ -155,9 +158,8 @@ def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
         return none
     miss = pad_misses(policy[known, :3] - logged[known, :3], np.asarray(tcp_quat)[known], tolerance_m) | grip[known]
     late = late[known]
-    return dict(pad_miss_fraction=float(miss.mean()),
-                late_pad_miss_fraction=float(miss[late].mean()) if late.any() else None,
-                early_pad_miss_fraction=float(miss[~late].mean()) if (~late).any() else None)
+    return dict(pad_miss_fraction=float(miss.mean()), late_pad_miss_fraction=_mean_over(miss, late),
+                early_pad_miss_fraction=_mean_over(miss, ~late))
 
 
 def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
