@@ -31,29 +31,62 @@ class EvalWorker:
 
 
 def evaluate_on_ray(cfg, env) -> dict:
-    """evaluate()'s result for cfg.episodes seeds from cfg.seed, computed on Ray actors."""
+    """evaluate()'s result for cfg.episodes seeds from cfg.seed, computed on Ray actors. Under a path-traced shader
+    an actor is replaced by a fresh one after ``RT_EPISODES_PER_WORKER`` episodes (``cfg.episodes_per_worker``
+    for any other), as the local workers are: lavapipe slows 10-20x after ~145 path-traced episodes a process."""
     import ray
-    from ray.util import ActorPool
 
     from s2r.deploy.fleet import connect
+    from s2r.evaluate import RT_EPISODES_PER_WORKER, _path_traced
     from s2r.progress import tqdm
 
     connect(cfg.ray, cfg.ray_cpus or None)
     n = max(1, min(cfg.episodes, int(ray.cluster_resources().get("CPU", 1))))
-    block = max(1, -(-cfg.episodes // (4 * n)))  # a few blocks per actor: a slow block does not idle the rest
+    per = cfg.episodes_per_worker or (RT_EPISODES_PER_WORKER if _path_traced(env.profile) else cfg.episodes)
+    block = max(1, min(per, -(-cfg.episodes // (4 * n))))  # a few blocks per actor: a slow one does not idle the rest
     blocks = [(cfg.seed + s, min(block, cfg.episodes - s)) for s in range(0, cfg.episodes, block)]
-    one = dataclasses.replace(cfg, ray=None, video=None)
     actor = ray.remote(num_cpus=1)(EvalWorker)
-    pool = ActorPool([actor.remote(one, env) for _ in range(n)])
-    out = {}
+    one = dataclasses.replace(cfg, ray=None, video=None)
     bar = tqdm(total=cfg.episodes, desc="eval (ray)", unit="ep")
-    for r in pool.map_unordered(lambda a, b: a.run.remote(*b), blocks):
-        out[r["seed"]] = r
-        bar.update(len(r["successes"]))
+    out, started = _run_blocks(lambda: actor.remote(one, env), blocks, n, per, bar)
     bar.close()
     res = dict(successes=[], returns=[], lengths=[])
     for seed, _ in blocks:
         for k in res:
             res[k] += out[seed][k]
     res["success_rate"] = float(sum(res["successes"]) / len(res["successes"]))
+    res["actors_started"] = started
     return res
+
+
+def _run_blocks(new_actor, blocks: list, n: int, per: int, bar) -> tuple[dict, int]:
+    """Seed blocks over n actors, the next block to whichever finishes first; an actor that would pass ``per``
+    episodes is killed and a fresh one takes its place. Returns {first seed: result} and the actors started."""
+    import ray
+
+    todo, running, started = list(blocks), {}, 0
+
+    def give(slot: list) -> None:
+        seed, k = todo.pop(0)
+        slot[1] += k
+        running[slot[0].run.remote(seed, k)] = slot
+
+    for _ in range(min(n, len(todo))):
+        started += 1
+        give([new_actor(), 0])
+    out = {}
+    while running:
+        [done], _ = ray.wait(list(running), num_returns=1)
+        slot = running.pop(done)
+        r = ray.get(done)
+        out[r["seed"]] = r
+        bar.update(len(r["successes"]))
+        if todo and slot[1] + todo[0][1] > per:
+            ray.kill(slot[0])
+            slot[0], slot[1] = new_actor(), 0
+            started += 1
+        if todo:
+            give(slot)
+        else:
+            ray.kill(slot[0])
+    return out, started

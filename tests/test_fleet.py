@@ -56,15 +56,37 @@ def test_fleet_replay_gives_the_single_process_numbers_per_log(cluster, bundle, 
     assert all(r["frames"] > 0 for r in fleet["logs"])
 
 
-def test_eval_on_ray_gives_the_local_per_episode_outcomes(cluster, bundle, tmp_path):
+FIRST = 2_000_021  # the evaluations below cross the scene block boundary at 2,000,025
+
+
+@pytest.fixture(scope="module")
+def local_eval(bundle, tmp_path_factory):
     from s2r.evaluate import EvalConfig, run
 
-    first = 2_000_021  # crossing the scene block boundary at 2,000,025
-    run(EvalConfig(out=tmp_path / "local.json", policy=bundle, episodes=6, seed=first))
-    run(EvalConfig(out=tmp_path / "ray.json", policy=bundle, episodes=6, seed=first, ray="auto"))
-    a, b = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("local", "ray"))
+    out = tmp_path_factory.mktemp("local") / "local.json"
+    run(EvalConfig(out=out, policy=bundle, episodes=6, seed=FIRST))
+    return json.loads(out.read_text())
+
+
+def test_eval_on_ray_gives_the_local_per_episode_outcomes(cluster, bundle, local_eval, tmp_path):
+    from s2r.evaluate import EvalConfig, run
+
+    run(EvalConfig(out=tmp_path / "ray.json", policy=bundle, episodes=6, seed=FIRST, ray="auto"))
+    a, b = local_eval, json.loads((tmp_path / "ray.json").read_text())
     assert a["successes"] == b["successes"] and a["lengths"] == b["lengths"]
     assert np.allclose(a["returns"], b["returns"], rtol=1e-4, atol=1e-4)
+
+
+def test_ray_actors_are_replaced_after_their_share_of_episodes(cluster, bundle, local_eval, tmp_path):
+    # lavapipe slows 10-20x after ~145 path-traced episodes in one process: actors are recycled as local workers
+    from s2r.evaluate import EvalConfig, _policy_and_env
+    from s2r.ray_eval import evaluate_on_ray
+
+    cfg = EvalConfig(out=tmp_path / "e.json", policy=bundle, episodes=3, seed=FIRST, ray="auto",
+                     episodes_per_worker=1)
+    recycled = evaluate_on_ray(cfg, _policy_and_env(cfg)[1])
+    assert recycled["actors_started"] == 3  # one episode an actor (2 at a time)
+    assert recycled["successes"] == local_eval["successes"][:3] and recycled["lengths"] == local_eval["lengths"][:3]
 
 
 def test_without_ray_the_flag_says_what_to_install_in_one_line(bundle, tmp_path):
