@@ -49,7 +49,8 @@ class EvalConfig:
     """CPUs of a local Ray cluster (0: all)"""
     episodes_per_worker: Optional[int] = None
     """fresh workers (or Ray actors) after this many episodes each (default: RT_EPISODES_PER_WORKER under a
-    path-traced shader, else never); the outcomes do not change, as episode k's scene and actions are functions of its seed alone"""
+    path-traced shader, else never); the outcomes do not change, as episode k's scene and actions are functions
+    of its seed alone"""
 
 
 RT_EPISODES_PER_WORKER = 100
