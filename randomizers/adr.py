@@ -87,7 +87,10 @@ class ADR:
             return params
         v = self.current[key][0 if side == "low" else 1]
         params = dict(params)
-        params[p] = [v] * len(params[p]) if isinstance(params[p], list) else v
+        if isinstance(params[p], list):
+            params[p] = [v] * len(params[p])
+        else:  # an integer parameter (the camera's JPEG quality: OpenCV takes no float) stays an integer
+            params[p] = int(round(v)) if isinstance(params[p], int) and not isinstance(params[p], bool) else v
         return params
 
     # -- learning side (in the trainer) ---------------------------------------------------------------------- #

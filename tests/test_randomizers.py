@@ -275,6 +275,25 @@ def test_adr_widens_and_narrows_and_saves():
     assert pinned > 0
 
 
+def test_adr_boundary_of_an_integer_parameter_is_an_integer_the_sensor_model_takes():
+    # `s2r train --adr` under `full` failed at its first boundary episode on the JPEG quality: OpenCV took 67.5
+    rs = load_profile("full")
+    adr = ADR(rs, params=["camera.jpeg_quality"])
+    adr.current["camera.jpeg_quality"] = [40.0, 67.5]
+    cam = rs.get("camera")
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(20):
+        b = adr.begin_episode(rng)
+        p = adr.override("camera", cam.sample(rng), rng)
+        if b:
+            assert type(p["jpeg_quality"]) is int and p["jpeg_quality"] in (40, 68)
+            seen.add(p["jpeg_quality"])
+            out = cam.on_rgb(np.full((8, 8, 3), 128, np.uint8), p, rng)
+            assert out.shape == (8, 8, 3) and out.dtype == np.uint8
+    assert seen == {40, 68}
+
+
 # ------------------------------------------------------------------------------------------------- CLI
 def test_preview_cli_writes_grid_tiles_params_and_is_deterministic(tmp_path):
     for d in ("a", "b"):

@@ -165,6 +165,17 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
     assert 0 < diff < 0.05
 
 
+def test_a_run_with_adr_drives_the_profile_and_keeps_its_state(tmp_path):
+    # the JPEG quality is an integer parameter: its boundary episodes must reach the sensor model as integers
+    r = run_cli("train", "--run-dir", str(tmp_path), "--seed", "3", *TINY, "--profile", "full", "--adr",
+                "--adr-params", "camera.jpeg_quality", "lighting.ambient", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    progress = [float(r["adr_progress"]) for r in read_metrics(tmp_path)[1:]]  # row 0: the clone's evaluation
+    assert len(progress) == 3 and all(0 <= v <= 1 for v in progress)
+    adr = torch.load(tmp_path / "checkpoints" / "latest.pt", weights_only=False)["adr"]
+    assert set(adr["current"]) == {"camera.jpeg_quality", "lighting.ambient"}
+
+
 def test_train_refuses_bad_input_in_one_line(tmp_path):
     r = run_cli("train", "--run-dir", str(tmp_path / "r"), "--profile", "nosuch.yaml", "--total-steps", "10")
     assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
