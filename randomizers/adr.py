@@ -30,6 +30,21 @@ class ADRConfig:
     """initial width as a fraction of the full range (0: every parameter starts at its nominal value)"""
 
 
+def _pinned(sampled, v: float):
+    """``sampled`` with every number set to ``v``, its shape and types kept: a vector per distractor stays a list of
+    lists, an integer (the camera's JPEG quality: OpenCV takes no float) an integer, so the axis applies it as any
+    sample of its own."""
+    if isinstance(sampled, (list, tuple)):
+        return [_pinned(x, v) for x in sampled]
+    if isinstance(sampled, np.ndarray):
+        return np.full_like(sampled, round(v) if sampled.dtype.kind in "iu" else v)
+    if isinstance(sampled, (bool, np.bool_)):
+        return sampled
+    if isinstance(sampled, (int, np.integer)):
+        return int(round(v))
+    return float(v)
+
+
 class ADR:
     def __init__(self, randomizers: RandomizerSet, params: Optional[list[str]] = None, cfg: ADRConfig = ADRConfig(),
                  nominal: Optional[dict[str, float]] = None):
@@ -85,12 +100,8 @@ class ADR:
         a, _, p = key.partition(".")
         if a != axis or p not in params:
             return params
-        v = self.current[key][0 if side == "low" else 1]
         params = dict(params)
-        if isinstance(params[p], list):
-            params[p] = [v] * len(params[p])
-        else:  # an integer parameter (the camera's JPEG quality: OpenCV takes no float) stays an integer
-            params[p] = int(round(v)) if isinstance(params[p], int) and not isinstance(params[p], bool) else v
+        params[p] = _pinned(params[p], self.current[key][0 if side == "low" else 1])
         return params
 
     # -- learning side (in the trainer) ---------------------------------------------------------------------- #

@@ -11,6 +11,7 @@ import torch
 
 import s2r.tasks  # noqa: F401  (registers GraspDice-v1)
 from s2r.randomizers import ADR, AXES, ProfileError, Range, load_profile
+from s2r.randomizers.adr import ADRConfig
 from s2r.tasks import DiceExpert
 
 from conftest import run_cli
@@ -275,23 +276,40 @@ def test_adr_widens_and_narrows_and_saves():
     assert pinned > 0
 
 
-def test_adr_boundary_of_an_integer_parameter_is_an_integer_the_sensor_model_takes():
-    # `s2r train --adr` under `full` failed at its first boundary episode on the JPEG quality: OpenCV took 67.5
-    rs = load_profile("full")
-    adr = ADR(rs, params=["camera.jpeg_quality"])
+def _shape(x):
+    """A sample's structure and leaf types (what an axis's apply relies on)."""
+    if isinstance(x, dict):
+        return {k: _shape(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_shape(e) for e in x]
+    if isinstance(x, np.ndarray):
+        return ("array", x.shape, x.dtype.kind)
+    return type(x).__name__
+
+
+def test_adr_pins_every_parameter_of_full_in_the_shape_and_type_its_axis_samples():
+    # `s2r train --adr` under `full` failed in its first boundary episodes: OpenCV took a JPEG quality of 67.5, the
+    # distractors' colours (a list of RGB lists) came back as a list of floats
+    env = make("full")
+    env.reset(seed=0)  # the scene built: the object axis samples its distractors among those it made
+    rs = env.unwrapped.randomizer
+    adr = ADR(rs, cfg=ADRConfig(boundary_prob=1.0))
     adr.current["camera.jpeg_quality"] = [40.0, 67.5]
-    cam = rs.get("camera")
     rng = np.random.default_rng(0)
-    seen = set()
-    for _ in range(20):
+    pinned = set()
+    for _ in range(40 * len(adr.current)):
         b = adr.begin_episode(rng)
-        p = adr.override("camera", cam.sample(rng), rng)
-        if b:
-            assert type(p["jpeg_quality"]) is int and p["jpeg_quality"] in (40, 68)
-            seen.add(p["jpeg_quality"])
-            out = cam.on_rgb(np.full((8, 8, 3), 128, np.uint8), p, rng)
-            assert out.shape == (8, 8, 3) and out.dtype == np.uint8
-    assert seen == {40, 68}
+        axis, _, param = b["param"].partition(".")
+        sample = rs.get(axis).sample(rng)
+        out = adr.override(axis, sample, rng)
+        assert _shape(out) == _shape(sample), b
+        pinned.add(b["param"])
+        if b["param"] == "camera.jpeg_quality":
+            assert out[param] in (40, 68)
+            img = rs.get("camera").on_rgb(np.full((8, 8, 3), 128, np.uint8), out, rng)
+            assert img.shape == (8, 8, 3) and img.dtype == np.uint8
+    assert pinned == set(adr.current)
+    env.close()
 
 
 # ------------------------------------------------------------------------------------------------- CLI

@@ -166,14 +166,14 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
 
 
 def test_a_run_with_adr_drives_the_profile_and_keeps_its_state(tmp_path):
-    # the JPEG quality is an integer parameter: its boundary episodes must reach the sensor model as integers
-    r = run_cli("train", "--run-dir", str(tmp_path), "--seed", "3", *TINY, "--profile", "full", "--adr",
-                "--adr-params", "camera.jpeg_quality", "lighting.ambient", timeout=600)
+    # every numeric range of `full` (the default), the JPEG quality (an integer) and the distractors' colours (a list
+    # of RGB lists) among them: their boundary episodes must reach the axes in the shapes the axes sample
+    r = run_cli("train", "--run-dir", str(tmp_path), "--seed", "3", *TINY, "--profile", "full", "--adr", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     progress = [float(r["adr_progress"]) for r in read_metrics(tmp_path)[1:]]  # row 0: the clone's evaluation
     assert len(progress) == 3 and all(0 <= v <= 1 for v in progress)
     adr = torch.load(tmp_path / "checkpoints" / "latest.pt", weights_only=False)["adr"]
-    assert set(adr["current"]) == {"camera.jpeg_quality", "lighting.ambient"}
+    assert {"camera.jpeg_quality", "object.distractor_rgb", "lighting.ambient"} <= set(adr["current"])
 
 
 def test_train_refuses_bad_input_in_one_line(tmp_path):
