@@ -2,6 +2,7 @@
 
     python scripts/make_transfer_policies.py --recipe-run runs/learning/critic_recipe_s0   # the bundles, once
     python scripts/bench_transfer.py --bundles runs/transfer_policies/bundles/* [--episodes 100]
+    python scripts/bench_transfer.py --bundles ... --held-out-policies NEW1 NEW2   # the headline on policies it never saw
 
 Resumable pair by pair (s2r transfer keeps each finished pair in OUT/pairs/). At the end it prints the table and the
 headline metric's figures (pooled Pearson r, Spearman rho within each policy, MMRV, the leave-one-domain-out
@@ -20,6 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from s2r.gap.calibration import held_out_policies  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.randomizers.profiles import domain_names  # noqa: E402
 from s2r.transfer import verdict_lines  # noqa: E402
@@ -36,6 +38,8 @@ def main() -> None:
     ap.add_argument("--log-episodes", type=int, default=100)
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "transfer")
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d"))
+    # policies the headline is also scored on as if new: chosen and calibrated without them, then ranked on them
+    ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
     args = ap.parse_args()
     cmd = ["transfer", "--policies", *map(str, args.bundles), "--domains", *args.domains, "--out", str(args.out),
            "--episodes", str(args.episodes), "--log-episodes", str(args.log_episodes)]
@@ -48,8 +52,20 @@ def main() -> None:
                    metrics={m: {k: v for k, v in s.items()} for m, s in res["metrics"].items()},
                    pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")}
                           for p in res["pairs"]])
+    if args.held_out_policies:
+        summary["held_out_policies"] = held_out_policies(res["pairs"], args.held_out_policies)
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
     print("\n" + "\n".join(verdict_lines(res)))
+    if args.held_out_policies:
+        print("\n" + "\n".join(held_out_lines(summary["held_out_policies"])))
+
+
+def held_out_lines(h: dict) -> list[str]:
+    lines = [f"held-out policies: headline {h['metric']} as chosen on {', '.join(h['chosen_on'])}"]
+    for pol, r in h["policies"].items():
+        lines.append(f"  {pol}: success {r['success_range']}, Spearman rho {r['spearman']}, the others' pooled line "
+                     f"within 10 points on {r['pooled_within_10']} of {r['pairs']} ({r['pooled_refused']} refused)")
+    return lines
 
 
 if __name__ == "__main__":

@@ -157,6 +157,24 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
     assert set(res["calibrations"]) == {"weak", "strong"}
 
 
+def test_a_held_out_policy_is_scored_by_the_headline_and_line_chosen_without_it():
+    from s2r.gap.calibration import held_out_policies
+
+    pairs = []
+    for pol, level in (("a", 0.9), ("b", 0.85), ("new", 0.95)):
+        for d, g in enumerate(np.linspace(0.0, 1.0, 6)):
+            # "good" ranks every policy's domains; "noise" ranks a and b by chance alone and "new" perfectly
+            noise = [0.3, 0.1, 0.5, 0.2, 0.4, 0.0][d] if pol != "new" else g
+            pairs.append(pair(pol, f"d{d}", level - 0.8 * g + (0.15 if pol == "new" else 0.0) * g, good=g,
+                              noise=noise))
+    h = held_out_policies(pairs, ["new"], metrics=("good", "noise"))
+    assert h["metric"] == "good" and h["chosen_on"] == ["a", "b"]
+    r = h["policies"]["new"]
+    assert r["spearman"] == pytest.approx(-1.0) and r["pairs"] == 6 and r["success_range"] == pytest.approx([0.3, 0.95])
+    # the others' line (success 0.875 - 0.8 gap) is off for "new" by 0.075 + 0.15 gap: within 10 points at gap 0 alone
+    assert r["pooled_within_10"] == 1 and r["pooled_refused"] == 0
+
+
 def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the_replay(bundle, tmp_path):
     """Shipped domains and one written here from docs/domains.md's format: logs recorded, replayed through the
     bundle, closed-loop success measured, transfer.json + PNG + a video per pair; a second run resumes from the

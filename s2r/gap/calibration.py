@@ -292,6 +292,30 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
                 calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free)
 
 
+def held_out_policies(pairs: list[dict], held, metrics=METRICS) -> dict:
+    """What a new policy can expect of the verdict: the headline chosen and the pooled line fitted without the
+    ``held`` policies, as for a table they were never in, then scored on each of them: the Spearman rho of its
+    domains (None where it has no order: has_order) and how many of its pairs the pooled line (what a bundle without
+    its own table borrows) predicts within 10 points."""
+    import copy
+
+    rest = copy.deepcopy([p for p in pairs if p["policy"] not in held])
+    metric = summarize(rest, metrics)["headline"]["metric"]
+    pooled = fit(rest, metric)
+    out = {}
+    for pol in held:
+        mine = [copy.deepcopy(p) for p in pairs if p["policy"] == pol]
+        for p in mine:
+            add_derived(p["gap"])
+        x, y, keep = _xy(mine, metric)
+        preds = [predict(pooled, g)["predicted_success"] for g in x]
+        hits = [s is not None and abs(s - t) <= 0.10 for s, t in zip(preds, y)]
+        out[pol] = dict(pairs=len(keep), spearman=_num(spearman(x, y)) if has_order(keep) else None,
+                        pooled_within_10=int(sum(hits)), pooled_refused=sum(s is None for s in preds),
+                        success_range=[float(y.min()), float(y.max())] if len(y) else None)
+    return dict(metric=metric, chosen_on=sorted({p["policy"] for p in rest}), policies=out)
+
+
 def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) -> dict | None:
     """A fallback calibration with the label-free metrics' range over the pairs it was fitted on (its policy's own,
     or every pair where it borrowed the pooled line)."""
