@@ -11,23 +11,13 @@ sampling (``state_dict`` travels to them), and the state is saved with checkpoin
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
 
+from s2r.config import ADRConfig
+
 from .core import ProfileError, RandomizerSet, Range
-
-
-@dataclass
-class ADRConfig:
-    boundary_prob: float = 0.5
-    step: float = 0.1
-    buffer: int = 16
-    expand_above: float = 0.8
-    shrink_below: float = 0.4
-    start_width: float = 0.0
-    """initial width as a fraction of the full range (0: every parameter starts at its nominal value)"""
 
 
 def _pinned(sampled, v: float):
@@ -64,10 +54,12 @@ class ADR:
                 raise ProfileError(f"ADR: {key} is not a numeric [min, max] range")
             lo, hi = r.low, r.high
             mid = (nominal or {}).get(key, (lo + hi) / 2 if r.dist == "uniform" else float(np.sqrt(lo * hi)))
-            half = cfg.start_width * (hi - lo) / 2
+            # each end that share of the way from the nominal value to the full range's end (1: the full range,
+            # also where the nominal value is not the middle, as a loguniform range's geometric mean is not)
+            w = min(max(cfg.start_width, 0.0), 1.0)
             self.full[key] = (lo, hi)
             self.nominal[key] = mid
-            self.current[key] = [max(lo, mid - half), min(hi, mid + half)]
+            self.current[key] = [w * lo + (1 - w) * mid, w * hi + (1 - w) * mid]  # exact at w = 0 and w = 1
         self.push()
         self._episode: Optional[tuple[str, str]] = None
 

@@ -18,6 +18,26 @@ except ImportError:  # a robot's install without the CLI
 
 
 @dataclass
+class ADRConfig:
+    """Automatic domain randomization's schedule (s2r.randomizers.adr): how ranges widen from their start."""
+
+    boundary_prob: float = 0.5
+    """share of the episodes that pin one tracked parameter to an end of its current range"""
+    step: float = 0.1
+    """how far an end moves at a verdict, as a fraction of the parameter's full range"""
+    buffer: int = 16
+    """boundary episodes an end gathers before its verdict"""
+    expand_above: float = 0.8
+    """mean success at an end at or above which it widens"""
+    shrink_below: float = 0.4
+    """mean success at an end at or below which it narrows"""
+    start_width: float = 0.0
+    """where each end starts, as a share of the way from the nominal value to the full range's end (0: every
+    parameter at its nominal value; 1: the profile's full range, e.g. fine-tuning a clone that was cloned under all
+    of it, narrowed only where it fails)"""
+
+
+@dataclass
 class EnvConfig:
     """What a training run, an evaluation, a demo collection or a recording runs in."""
 
@@ -111,4 +131,4 @@ def saved_env(config: dict) -> dict:
     return env
 
 
-__all__ = ["EnvConfig", "EnvFlags", "SEEDS", "SeedRanges", "from_dict", "saved_env", "to_dict"]
+__all__ = ["ADRConfig", "EnvConfig", "EnvFlags", "SEEDS", "SeedRanges", "from_dict", "saved_env", "to_dict"]

@@ -276,6 +276,17 @@ def test_adr_widens_and_narrows_and_saves():
     assert pinned > 0
 
 
+def test_adr_starts_each_end_its_share_of_the_way_out_even_where_the_nominal_is_off_centre():
+    rs = load_profile("full")
+    full = ADR(rs, cfg=ADRConfig(start_width=1.0))
+    assert full.progress() == 1.0 and all(full.current[k] == list(full.full[k]) for k in full.current)
+    half = ADR(load_profile("full"), cfg=ADRConfig(start_width=0.5))
+    for k, (lo, hi) in half.full.items():  # loguniform ranges start from their geometric mean
+        mid = half.nominal[k]
+        assert half.current[k] == pytest.approx([mid - (mid - lo) / 2, mid + (hi - mid) / 2])
+    assert half.progress() == pytest.approx(0.5)
+
+
 def _shape(x):
     """A sample's structure and leaf types (what an axis's apply relies on)."""
     if isinstance(x, dict):

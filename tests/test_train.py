@@ -1,6 +1,7 @@
 """The trainer: its maths against hand-computed values, and real short runs on the real simulator."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -168,10 +169,13 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
 def test_a_run_with_adr_drives_the_profile_and_keeps_its_state(tmp_path):
     # every numeric range of `full` (the default), the JPEG quality (an integer) and the distractors' colours (a list
     # of RGB lists) among them: their boundary episodes must reach the axes in the shapes the axes sample
-    r = run_cli("train", "--run-dir", str(tmp_path), "--seed", "3", *TINY, "--profile", "full", "--adr", timeout=600)
+    # every end halfway out (no end gathers its 16 boundary episodes for a verdict in a run this short)
+    r = run_cli("train", "--run-dir", str(tmp_path), "--seed", "3", *TINY, "--profile", "full", "--adr",
+                "--adr-schedule.start-width", "0.5", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     progress = [float(r["adr_progress"]) for r in read_metrics(tmp_path)[1:]]  # row 0: the clone's evaluation
-    assert len(progress) == 3 and all(0 <= v <= 1 for v in progress)
+    assert progress == pytest.approx([0.5] * 3)
+    assert json.loads((tmp_path / "config.json").read_text())["adr_schedule"]["start_width"] == 0.5
     adr = torch.load(tmp_path / "checkpoints" / "latest.pt", weights_only=False)["adr"]
     assert {"camera.jpeg_quality", "object.distractor_rgb", "lighting.ambient"} <= set(adr["current"])
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Optional
 
-from s2r.config import SEEDS, EnvConfig, EnvFlags, Flat, to_dict
+from s2r.config import SEEDS, ADRConfig, EnvConfig, EnvFlags, Flat, to_dict
 from s2r.models import ModelConfig
 
 ModelFlags = Annotated[ModelConfig, Flat] if Flat is not None else ModelConfig
@@ -142,6 +142,7 @@ class TrainConfig:
     adr: bool = False
     adr_params: Optional[list[str]] = None
     """axis.param names to drive (default: every numeric range of the profile)"""
+    adr_schedule: ADRConfig = field(default_factory=ADRConfig)
 
     # evaluation, checkpoints, logging
     eval_every: int = 10

@@ -86,8 +86,7 @@ def make_adr(cfg: TrainConfig, envs):
     if not cfg.adr:
         return None
     from s2r.randomizers import ADR, load_profile
-    from s2r.randomizers.adr import ADRConfig
 
-    adr = ADR(load_profile(cfg.env.profile), params=cfg.adr_params, cfg=ADRConfig())
-    envs.call("enable_adr", cfg.adr_params, vars(ADRConfig()), adr.state_dict())
+    adr = ADR(load_profile(cfg.env.profile), params=cfg.adr_params, cfg=cfg.adr_schedule)
+    envs.call("enable_adr", cfg.adr_params, vars(cfg.adr_schedule), adr.state_dict())
     return adr
