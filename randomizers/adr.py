@@ -26,13 +26,9 @@ def _pinned(sampled, v: float):
     sample of its own."""
     if isinstance(sampled, (list, tuple)):
         return [_pinned(x, v) for x in sampled]
-    if isinstance(sampled, np.ndarray):
-        return np.full_like(sampled, round(v) if sampled.dtype.kind in "iu" else v)
-    if isinstance(sampled, (bool, np.bool_)):
+    if isinstance(sampled, bool):
         return sampled
-    if isinstance(sampled, (int, np.integer)):
-        return int(round(v))
-    return float(v)
+    return int(round(v)) if isinstance(sampled, int) else float(v)
 
 
 class ADR:

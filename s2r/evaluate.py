@@ -182,8 +182,7 @@ def _local_rollouts(cfg: EvalConfig, policy, env) -> dict:
     """The episodes on local workers, in runs of ``episodes_per_worker`` each on fresh ones (filmed in the first)."""
     from s2r.envs.vector import make_vector_env
 
-    per = cfg.episodes_per_worker or (RT_EPISODES_PER_WORKER if _path_traced(env.profile) else cfg.episodes)
-    step = max(1, per) * cfg.num_envs
+    step = max(1, episodes_per_worker(cfg, env)) * cfg.num_envs
     parts = []
     for first in range(0, cfg.episodes, step):
         envs = make_vector_env(env, cfg.num_envs)
@@ -213,10 +212,12 @@ def report(res: dict, source: str, profile, seed: int) -> dict:
                 mean_return=float(np.mean(res["returns"])))
 
 
-def _path_traced(profile) -> bool:
+def episodes_per_worker(cfg: EvalConfig, env) -> int:
+    """How many episodes a worker (or Ray actor) runs before a fresh one takes over (RT_EPISODES_PER_WORKER)."""
     from s2r.randomizers.profiles import resolve
 
-    return profile is not None and str(resolve(profile)[2].get("shader", "")).startswith("rt")
+    traced = env.profile is not None and str(resolve(env.profile)[2].get("shader", "")).startswith("rt")
+    return cfg.episodes_per_worker or (RT_EPISODES_PER_WORKER if traced else cfg.episodes)
 
 
 class _Filming:

@@ -37,12 +37,12 @@ def evaluate_on_ray(cfg, env) -> dict:
     import ray
 
     from s2r.deploy.fleet import connect
-    from s2r.evaluate import RT_EPISODES_PER_WORKER, _path_traced
+    from s2r.evaluate import episodes_per_worker, merge_runs
     from s2r.progress import tqdm
 
     connect(cfg.ray, cfg.ray_cpus or None)
     n = max(1, min(cfg.episodes, int(ray.cluster_resources().get("CPU", 1))))
-    per = cfg.episodes_per_worker or (RT_EPISODES_PER_WORKER if _path_traced(env.profile) else cfg.episodes)
+    per = episodes_per_worker(cfg, env)
     block = max(1, min(per, -(-cfg.episodes // (4 * n))))  # a few blocks per actor: a slow one does not idle the rest
     blocks = [(cfg.seed + s, min(block, cfg.episodes - s)) for s in range(0, cfg.episodes, block)]
     actor = ray.remote(num_cpus=1)(EvalWorker)
@@ -50,13 +50,7 @@ def evaluate_on_ray(cfg, env) -> dict:
     bar = tqdm(total=cfg.episodes, desc="eval (ray)", unit="ep")
     out, started = _run_blocks(lambda: actor.remote(one, env), blocks, n, per, bar)
     bar.close()
-    res = dict(successes=[], returns=[], lengths=[])
-    for seed, _ in blocks:
-        for k in res:
-            res[k] += out[seed][k]
-    res["success_rate"] = float(sum(res["successes"]) / len(res["successes"]))
-    res["actors_started"] = started
-    return res
+    return dict(merge_runs([out[seed] for seed, _ in blocks]), actors_started=started)
 
 
 def _run_blocks(new_actor, blocks: list, n: int, per: int, bar) -> tuple[dict, int]:

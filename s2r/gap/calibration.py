@@ -299,15 +299,15 @@ def held_out_policies(pairs: list[dict], held, metrics=METRICS) -> dict:
     its own table borrows) predicts within 10 points."""
     import copy
 
-    rest = copy.deepcopy([p for p in pairs if p["policy"] not in held])
+    pairs = copy.deepcopy(pairs)  # the derived metrics are added in place
+    for p in pairs:
+        add_derived(p["gap"])
+    rest = [p for p in pairs if p["policy"] not in held]
     metric = summarize(rest, metrics)["headline"]["metric"]
     pooled = fit(rest, metric)
     out = {}
     for pol in held:
-        mine = [copy.deepcopy(p) for p in pairs if p["policy"] == pol]
-        for p in mine:
-            add_derived(p["gap"])
-        x, y, keep = _xy(mine, metric)
+        x, y, keep = _xy([p for p in pairs if p["policy"] == pol], metric)
         preds = [predict(pooled, g)["predicted_success"] for g in x]
         hits = [s is not None and abs(s - t) <= 0.10 for s, t in zip(preds, y)]
         out[pol] = dict(pairs=len(keep), spearman=_num(spearman(x, y)) if has_order(keep) else None,
