@@ -157,6 +157,31 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
     assert set(res["calibrations"]) == {"weak", "strong"}
 
 
+def test_a_prediction_says_whether_its_line_was_shown_to_rank_that_policys_looks():
+    from s2r.gap.calibration import predicted_success
+
+    # "ranks": success falls with the gap in every domain; "misorders": the same gaps, its successes shuffled
+    # (rho +0.3 over its five domains, each rate far beyond binomial noise from the others)
+    gaps = [0.1, 0.2, 0.3, 0.4, 0.5]
+    pairs = [pair("ranks", f"d{i}", 0.9 - g, frechet=g) for i, g in enumerate(gaps)]
+    pairs += [pair("misorders", f"d{i}", s, frechet=g) for i, (g, s) in enumerate(zip(gaps, [0.5, 0.8, 0.3, 0.9, 0.6]))]
+    cals = summarize(pairs, metrics=("frechet",))["calibrations"]
+    good, bad = cals["ranks"]["validation"], cals["misorders"]["validation"]
+    assert good["spearman"] == pytest.approx(-1.0) and good["ranks"] and good["domains"] == 5
+    assert bad["spearman"] == pytest.approx(0.3) and not bad["ranks"]
+    assert good["lodo_pairs"] == bad["lodo_pairs"] == 5 and good["lodo_within_10"] >= 3
+    assert cals["ranks"]["pooled"]["validation"]["policies"] == 2
+    mine = predicted_success(cals["ranks"], dict(frechet=0.25))
+    assert mine["predicted_success"] == pytest.approx(0.65) and mine["caution"] is None
+    assert mine["validation"] == good
+    theirs = predicted_success(cals["misorders"], dict(frechet=0.25))
+    assert theirs["predicted_success"] is not None and theirs["validation"] == bad
+    assert "not validated as ranking" in theirs["caution"] and "rho 0.30" in theirs["caution"]
+    # beyond its own domains, the pooled line it borrows answers for itself: no per-policy caution
+    far = predicted_success(dict(cals["misorders"], gap_range=[0.1, 0.2]), dict(frechet=0.45))
+    assert far["borrowed"] and far["caution"] is None and "pearson" in far["validation"]
+
+
 def test_a_held_out_policy_is_scored_by_the_headline_and_line_chosen_without_it():
     from s2r.gap.calibration import held_out_policies
 
@@ -221,6 +246,7 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
                                                                ("grey_dice", "mine", "overexposed")]
     cal = json.loads((pol / "calibration.json").read_text())
     assert cal["metric"] == res["headline"]["metric"] and cal["pairs"] == 3
+    assert cal["validation"]["domains"] == 3 and cal["validation"]["lodo_pairs"] == 3
     # the gap logs are at the policy's own size: the domain's sensor effects as the closed loop sees them
     assert all(p["log_size"] == 64 for p in res["pairs"]) and res["config"]["log_size"] == 64
     r = run_cli("replay", "--policy", str(pol), "--mcap", str(out / "logs" / "mine_64px.mcap"), "--out",
@@ -229,6 +255,9 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     topic = json.loads((tmp_path / "rep" / "report.json").read_text())["files"][0]["topics"][0]
     pred = topic["prediction"]
     assert pred["predicted_success"] is not None or "outside the calibrated range" in pred["note"]
+    if pred["predicted_success"] is not None:  # the report says how the line that made it fared
+        md = (tmp_path / "rep" / "report.md").read_text()
+        assert pred["validation"] and ("calibration domains" in md or "the pooled line over" in md)
 
 
 def test_transfer_refuses_bad_input_in_one_line(bundle, tmp_path):

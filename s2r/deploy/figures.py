@@ -191,7 +191,10 @@ def markdown_report(report: dict) -> str:
             if pred.get("predicted_success") is not None:
                 lo, hi = pred["interval95"]
                 lines += ["", f"`{t['topic']}`: **predicted success {pred['predicted_success']:.0%}** (95% interval "
-                          f"{lo:.0%}-{hi:.0%}) from {pred['metric']} {pred['gap']:.4g} (the bundle's calibration.json)"]
+                          f"{lo:.0%}-{hi:.0%}) from {pred['metric']} {pred['gap']:.4g} (the bundle's calibration.json)"
+                          + _validation_text(pred.get("validation"))]
+                if pred.get("caution"):
+                    lines += ["", f"Caution: {pred['caution']}."]
             elif pred.get("note"):
                 lines += ["", f"`{t['topic']}`: no predicted success: {pred['note']}"]
         for t in f["topics"]:
@@ -199,3 +202,14 @@ def markdown_report(report: dict) -> str:
                 lines += ["", f"### `{t['topic']}`", "", f"Crop: {t['crop']['note']}", ""]
                 lines += [f"![{k}]({v})" for k, v in t["figures"].items()]
     return "\n".join(lines) + "\n"
+
+
+def _validation_text(v: dict | None) -> str:
+    """How the calibration that made a prediction fared on its own transfer table, as a clause."""
+    if not v:
+        return ""
+    held = f"the held-out looks predicted within 10 points on {v['lodo_within_10']} of {v['lodo_pairs']}"
+    if "domains" in v:
+        rho = "no order to rank" if v["spearman"] is None else f"Spearman rho {v['spearman']:.2f}"
+        return f"; on its {v['domains']} calibration domains: {rho}, {held}"
+    return f"; the pooled line over {v['policies']} policies: Pearson r {v['pearson']:.2f}, {held}"

@@ -143,7 +143,7 @@ def fleet_summary(report: dict) -> dict:
             logs.append(dict(file=f["file"], topic=t["topic"], frames=t["frames"], failed_frames=t["failed_frames"],
                              skipped_chunks=len(f.get("skipped") or []), truncated=f.get("truncated"),
                              gap=gap_values(gap) if gap else None, prediction=pred.get("predicted_success"),
-                             prediction_note=pred.get("note")))
+                             prediction_note=pred.get("note"), prediction_caution=pred.get("caution")))
     logs += [dict(file=e["file"], error=e["error"]) for e in report["errors"]]
     return dict(logs=logs, files=len(report["files"]), errors=len(report["errors"]), frames=report["frames"])
 

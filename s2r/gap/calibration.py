@@ -32,6 +32,13 @@ within-policy Spearman rho is left undefined, not noise (6 domains at ~55% drawn
 average at 100 episodes a pair, so a fixed spread threshold of 10 points let noise through)"""
 
 
+RANKS_RHO = -0.8
+"""a calibration is validated as ranking its policy's looks where its metric's Spearman rho over that policy's own
+calibration domains is at most this (the bar issue #15 sets); above it, the transfer table showed the metric
+misorders that policy's domains (docs/decisions.md, 2026-12-18: the cloned-only and ADR policies), so a replay says
+to trust its interval, not which of two logs will do better"""
+
+
 def has_order(pairs: list[dict]) -> bool:
     """Whether one policy's successes over these domains differ by more than binomial noise (ORDER_P)."""
     from scipy.stats import chi2_contingency
@@ -103,9 +110,27 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
         needs = "the commanded actions" + (" and the joint states" if "pad_" in calibration["metric"] else "")
         why = (f"no {calibration['metric']} for this log (it needs {needs}): predicted from "
                f"{fb['metric']}, the best metric without them")
-        out = _outside_envelope(fb, values) or predict(fb, values.get(fb["metric"]))
+        out = _outside_envelope(fb, values) or _validated(fb, predict(fb, values.get(fb["metric"])))
         return dict(out, note=why + (f"; {out['note']}" if out.get("note") else ""))
-    return predict(calibration, values.get(calibration["metric"]))
+    return _validated(calibration, predict(calibration, values.get(calibration["metric"])))
+
+
+def _validated(cal: dict, out: dict) -> dict:
+    """A prediction with the validation of the line that made it (the bundle's own, or the pooled one it borrowed)
+    and, where that line was not shown to rank its policy's looks (RANKS_RHO), a caution saying what to trust."""
+    if out.get("predicted_success") is None:
+        return out
+    line = cal["pooled"] if out.get("borrowed") and cal.get("pooled") else cal
+    v = line.get("validation")
+    if v is None:  # a calibration written before validations were kept
+        return out
+    caution = None
+    if "spearman" in v and not v["ranks"]:
+        rho = "no order beyond binomial noise" if v["spearman"] is None else f"Spearman rho {v['spearman']:.2f}"
+        caution = (f"{line['metric']} is not validated as ranking this policy's looks: on its {v['domains']} "
+                   f"calibration domains it gave {rho} (a ranking needs <= {RANKS_RHO}); the interval holds the "
+                   f"level, not which of two logs will do better")
+    return dict(out, validation=v, caution=caution)
 
 
 def _outside_envelope(cal: dict, values: dict) -> dict | None:
@@ -245,6 +270,23 @@ def _with_pooled(own: dict | None, pooled: dict | None) -> dict | None:
     return own if pooled is None else dict(own, pooled=pooled)
 
 
+def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], policy: str | None) -> dict | None:
+    """A calibration with how its metric fared on the pairs it was fitted on (``validation``): for one policy's,
+    the metric's Spearman rho over that policy's domains (None where it has no order: has_order), whether that
+    ranks (RANKS_RHO), and how many of its pairs the leave-one-domain-out loop predicted within 10 points; for the
+    pooled one (policy None), the pooled Pearson r and the loop's hit rate over every pair."""
+    if cal is None:
+        return None
+    mine = [p for p in predictions if policy is None or p["policy"] == policy]
+    v = dict(lodo_within_10=int(sum(p["within_10"] for p in mine)), lodo_pairs=len(mine))
+    if policy is None:
+        v.update(pearson=scores["pearson"], policies=len(scores["spearman_within"]))
+    else:
+        rho = scores["spearman_within"].get(policy)
+        v.update(domains=cal["pairs"], spearman=rho, ranks=rho is not None and rho <= RANKS_RHO)
+    return dict(cal, validation=v)
+
+
 LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_frechet", "log_ood")
 """metrics a log without the commanded actions still has (the open-loop ones compare the policy with them)"""
 
@@ -260,8 +302,9 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
     top = [m for m, c in counts.items() if c == max(counts.values())] if counts else list(metrics)
     headline = min(top, key=lambda m: rank_score(scores[m]))
     hits = [p["within_10"] for p in lodo["predictions"]]
-    pooled = fit(pairs, headline)
-    cals = {pol: _with_pooled(fit([p for p in pairs if p["policy"] == pol], headline), pooled)
+    pooled = _with_validation(fit(pairs, headline), scores[headline], lodo["predictions"], None)
+    cals = {pol: _with_pooled(_with_validation(fit([p for p in pairs if p["policy"] == pol], headline),
+                                               scores[headline], lodo["predictions"], pol), pooled)
             for pol in sorted({p["policy"] for p in pairs})}
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
@@ -328,6 +371,6 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "add_derived", "choose", "envelope",
+__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "add_derived", "choose", "envelope",
            "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success",
            "rank_score", "summarize"]
