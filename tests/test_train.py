@@ -166,6 +166,24 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
     assert 0 < diff < 0.05
 
 
+def test_reused_demos_warm_start_the_critic_only_for_the_objective_their_returns_are_of(tiny_run):
+    from s2r.config import EnvConfig
+    from s2r.train.config import TrainConfig
+    from s2r.train.warm_start import returns_for
+
+    with np.load(tiny_run / "demos.npz") as z:
+        saved = {k: z[k] for k in z.files}
+    assert float(saved["returns_gamma"]) == 0.9 and str(saved["returns_reward_mode"]) == "normalized_dense"
+    same = returns_for(dict(saved), TrainConfig(run_dir=tiny_run))
+    assert "mc_return" in same and "returns_gamma" not in same and "returns_reward_mode" not in same
+    for other in (TrainConfig(run_dir=tiny_run, gamma=0.99),
+                  TrainConfig(run_dir=tiny_run, env=EnvConfig(reward_mode="sparse"))):
+        kept = returns_for(dict(saved), other)
+        assert "mc_return" not in kept and set(kept) == set(same) - {"mc_return"}
+    old = {k: v for k, v in saved.items() if not k.startswith("returns_")}  # demos from before the record
+    assert "mc_return" in returns_for(dict(old), TrainConfig(run_dir=tiny_run, gamma=0.99))
+
+
 def test_a_run_with_adr_drives_the_profile_and_keeps_its_state(tmp_path):
     # every numeric range of `full` (the default), the JPEG quality (an integer) and the distractors' colours (a list
     # of RGB lists) among them: their boundary episodes must reach the axes in the shapes the axes sample

@@ -25,7 +25,7 @@ def demonstrations(cfg: TrainConfig, envs, run_dir: Path) -> dict[str, torch.Ten
     file in demos/, kept until demos.npz is written, so a killed collection continues at its first missing chunk)."""
     path = Path(run_dir) / "demos.npz"
     if path.exists():
-        demos = _read_npz(path)
+        demos = returns_for(_read_npz(path), cfg)
         return to_torch(demos, keys=tuple(demos))
     from s2r.progress import tqdm
 
@@ -46,9 +46,22 @@ def demonstrations(cfg: TrainConfig, envs, run_dir: Path) -> dict[str, torch.Ten
         write_npz(f, parts[-1])
     bar.close()
     demos = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    write_npz(path, demos)
+    write_npz(path, dict(demos, returns_gamma=np.float64(cfg.gamma), returns_reward_mode=np.array(cfg.env.reward_mode)))
     shutil.rmtree(chunk_dir, ignore_errors=True)
     return to_torch(demos, keys=tuple(demos))
+
+
+def returns_for(demos: dict[str, np.ndarray], cfg: TrainConfig) -> dict[str, np.ndarray]:
+    """demos.npz's arrays without the record of what their returns are returns of (the collecting run's gamma and
+    reward mode), and without ``mc_return`` where those differ from this run's: a run reusing another's demos with
+    another --gamma or --reward-mode would warm-start its critic on another objective's values, so it skips that
+    warm start (its critic warm-up updates still fit its own rollouts). Demos from before the record keep theirs."""
+    gamma, mode = demos.pop("returns_gamma", None), demos.pop("returns_reward_mode", None)
+    if gamma is not None and (float(gamma) != cfg.gamma or str(mode) != cfg.env.reward_mode):
+        print(f"demos.npz: its returns are of gamma {float(gamma)} and reward {mode}, this run's of gamma "
+              f"{cfg.gamma} and reward {cfg.env.reward_mode}: the critic's warm start on them is skipped")
+        demos.pop("mc_return", None)
+    return demos
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
