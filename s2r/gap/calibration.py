@@ -346,8 +346,8 @@ def held_out_policies(pairs: list[dict], held, metrics=METRICS) -> dict:
     for p in pairs:
         add_derived(p["gap"])
     rest = [p for p in pairs if p["policy"] not in held]
-    metric = summarize(rest, metrics)["headline"]["metric"]
-    pooled = fit(rest, metric)
+    figures, _, cal = _verdict(rest, metrics)  # the headline and its pooled line alone: no label-free verdict
+    metric, pooled = figures["metric"], cal["pooled"]
     out = {}
     for pol in held:
         x, y, keep = _xy([p for p in pairs if p["policy"] == pol], metric)
