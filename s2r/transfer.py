@@ -236,11 +236,17 @@ def _table(pairs: list[dict], result: dict) -> str:
 
 def verdict_lines(result: dict) -> list[str]:
     """transfer.json's verdict as the benchmark prints it: the headline's figures, then one line per metric."""
+    from s2r.gap.calibration import RANKS_RHO
+
     h = result["headline"]
     lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
              f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
              f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "
              f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made)"]
+    for pol, c in result.get("rank_ceilings", {}).items():
+        lines.append(f"  rank ceiling {pol}: success sd {c['success_sd']:.3f} beside binomial noise {c['noise_sd']:.3f}"
+                     f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "
+                     f"re-measurement, >= {-RANKS_RHO} in {c['reaches']:.0%}")
     for m, s in result["metrics"].items():
         lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "
                      f"within (worst) {s['spearman_within_max']}")

@@ -48,7 +48,7 @@ def main() -> None:
     res = json.loads((args.out / "transfer.json").read_text())
     commit = git_commit()
     summary = dict(command="s2r " + " ".join(cmd), commit=commit, date=time.strftime("%Y-%m-%d"),
-                   wall_min=(time.time() - t0) / 60, headline=res["headline"],
+                   wall_min=(time.time() - t0) / 60, headline=res["headline"], rank_ceilings=res["rank_ceilings"],
                    metrics={m: {k: v for k, v in s.items()} for m, s in res["metrics"].items()},
                    pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")}
                           for p in res["pairs"]])
@@ -64,7 +64,9 @@ def held_out_lines(h: dict) -> list[str]:
     lines = [f"held-out policies: headline {h['metric']} as chosen on {', '.join(h['chosen_on'])}"]
     for pol, r in h["policies"].items():
         lines.append(f"  {pol}: success {r['success_range']}, Spearman rho {r['spearman']}, the others' pooled line "
-                     f"within 10 points on {r['pooled_within_10']} of {r['pairs']} ({r['pooled_refused']} refused)")
+                     f"within 10 points on {r['pooled_within_10']} of {r['pairs']} ({r['pooled_refused']} refused); a "
+                     f"perfect score would rank it at rho >= 0.8 in {r['rank_ceiling']['reaches']:.0%} of "
+                     "re-measurements")
     return lines
 
 

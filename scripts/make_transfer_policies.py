@@ -6,7 +6,8 @@ critic-only update, no fine-tuning), and the default recipe's own cloned and fin
         [--recipe-run runs/learning/rl_recipe_s0] \\
         [--checkpoint dagger_final=runs/learning/rl_dagger_only_s0/checkpoints/latest.pt]
 
-`--recipe-run` adds that run's bc.pt and latest.pt; `--checkpoint` any other checkpoint under a name.
+`--recipe-run` adds that run's bc.pt and latest.pt (and lends full_bc8 its demos; without it full_bc8 collects its
+own 2,500); `--checkpoint` any other checkpoint under a name.
 
 Resumable policy by policy (a bundle that exists is kept). Writes results/transfer_policies.json: how each was
 made (command, commit), its held-out success under its own profile at the end of cloning.
@@ -33,10 +34,11 @@ POLICIES = {  # name -> s2r train flags (400-demo clones under none / light / fu
     "none_bc1200": ["--profile", "none", "--demo-episodes", "1200", "--bc-epochs", "20"],
     "light_bc1200": ["--profile", "light", "--demo-episodes", "1200", "--bc-epochs", "20"],
     "full_bc8": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "8"],
+    "full_bc20": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "20"],
 }
-RECIPE_DEMOS = {"full_bc8"}
-"""cloned from the --recipe-run's own demos.npz (the default recipe's 2,500 demos, linked), for 8 epochs of its 20
-(4 epochs: 0% under full, not kept)"""
+SHARED_DEMOS = {"full_bc8": None, "full_bc20": "full_bc8"}
+"""whose demos.npz each clones, linked: full_bc8 the --recipe-run's (2,500 demos under `full`) when one is given, else
+its own; full_bc20 full_bc8's, so the two differ only in epochs (8 of 20; 4 epochs: 0% under full, not kept)"""
 
 
 def s2r(*args: str) -> None:
@@ -45,11 +47,14 @@ def s2r(*args: str) -> None:
 
 def make(name: str, flags: list[str], out: Path, recipe_run: Path | None = None) -> dict:
     run_dir, bundle = out / "runs" / name, out / "bundles" / name
-    if name in RECIPE_DEMOS and not (run_dir / "demos.npz").exists():
-        if recipe_run is None:
-            raise SystemExit(f"{name} clones the recipe's demos: pass --recipe-run")
+    source = recipe_run if name in SHARED_DEMOS and SHARED_DEMOS[name] is None else None
+    if SHARED_DEMOS.get(name):
+        source = out / "runs" / SHARED_DEMOS[name]
+        if not (source / "demos.npz").exists():
+            raise SystemExit(f"{name} clones {SHARED_DEMOS[name]}'s demos: make {SHARED_DEMOS[name]} first")
+    if source is not None and not (run_dir / "demos.npz").exists():
         run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "demos.npz").symlink_to((recipe_run / "demos.npz").resolve())
+        (run_dir / "demos.npz").symlink_to((source / "demos.npz").resolve())
     cmd = ["train", "--run-dir", str(run_dir), "--seed", "0", *flags, *SHORT]
     t0, made_now = time.time(), not bundle.exists()
     if made_now:

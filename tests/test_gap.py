@@ -151,3 +151,19 @@ def test_pad_misses_resolve_the_error_on_the_gripper_axes_by_hand():
     blind = open_loop_agreement(policy, logged, scale)  # no joint states at all: no pad misses, said as None
     assert blind["pad_miss_fraction"] is None
     assert gap_values(dict(open_loop_error=blind))["weighted_pad_miss_0.5"] is None
+
+
+def test_the_rank_ceiling_is_what_the_binomial_noise_of_the_successes_leaves_to_rank():
+    from s2r.gap.validation import rank_ceiling
+
+    # var (ddof 1) of (0.2, 0.5, 0.8) = 0.09; noise = mean p(1-p) / (n - 1) = (0.16 + 0.25 + 0.16) / 3 / 100
+    c = rank_ceiling([0.2, 0.5, 0.8], [101, 101, 101])
+    assert c["reliability"] == pytest.approx(1 - 0.0019 / 0.09) and c["noise_sd"] == pytest.approx(0.0019 ** 0.5)
+    assert c["median_rho"] == pytest.approx(1.0) and c["reaches"] > 0.99  # 30 points apart: never misordered
+    # six domains within 7 points at 100 episodes: a spread that binomial noise (sd ~0.05) makes by itself
+    flat = rank_ceiling([0.55, 0.60, 0.50, 0.58, 0.52, 0.57], [100] * 6)
+    assert flat["reliability"] == 0.0 and flat["reaches"] == 0.0
+    # the same rates spread twice as far apart, at 1,000 episodes each: the ceiling rises past the bar
+    wide = rank_ceiling([0.45, 0.65, 0.35, 0.61, 0.39, 0.59], [1000] * 6)
+    assert wide["reliability"] > 0.9 and wide["reaches"] > 0.5
+    assert rank_ceiling([0.5, 0.6], [100, 100])["median_rho"] is None  # two domains: nothing to rank

@@ -180,6 +180,13 @@ def test_a_prediction_says_whether_its_line_was_shown_to_rank_that_policys_looks
     # beyond its own domains, the pooled line it borrows answers for itself: no per-policy caution
     far = predicted_success(dict(cals["misorders"], gap_range=[0.1, 0.2]), dict(frechet=0.45))
     assert far["borrowed"] and far["caution"] is None and "pearson" in far["validation"]
+    assert bad["rank_ceiling"]["reaches"] > 0.9 and "more episodes" not in theirs["caution"]  # the score's fault
+    # a policy whose five rates lie within 16 points at 100 episodes: little beyond binomial noise to rank, and
+    # the caution says that more episodes, not another score, would tell
+    close = [pair("close", f"d{i}", s, frechet=g) for i, (g, s) in enumerate(zip(gaps, [0.62, 0.5, 0.66, 0.54, 0.58]))]
+    cal = summarize(pairs + close, metrics=("frechet",))["calibrations"]["close"]
+    assert cal["validation"]["rank_ceiling"]["reaches"] < 0.5
+    assert "more episodes per domain" in predicted_success(cal, dict(frechet=0.25))["caution"]
 
 
 def test_a_held_out_policy_is_scored_by_the_headline_and_line_chosen_without_it():

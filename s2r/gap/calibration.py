@@ -23,7 +23,7 @@ from collections import Counter
 
 import numpy as np
 
-from .validation import mmrv, pearson, spearman
+from .validation import mmrv, pearson, rank_ceiling, spearman
 
 ORDER_P = 0.05
 """a policy has an order of domains to rank only where its successes differ between domains by more than binomial
@@ -130,6 +130,11 @@ def _validated(cal: dict, out: dict) -> dict:
         caution = (f"{line['metric']} is not validated as ranking this policy's looks: on its {v['domains']} "
                    f"calibration domains it gave {rho} (a ranking needs <= {RANKS_RHO}); the interval holds the "
                    f"level, not which of two logs will do better")
+        ceiling = v.get("rank_ceiling")
+        if ceiling is not None and ceiling["reaches"] < 0.5:
+            caution += (f". Its domains' successes differ little beside their binomial noise: a perfect score would "
+                        f"reach that bar in {ceiling['reaches']:.0%} of re-measurements, so more episodes per "
+                        f"domain, not another score, is what would tell")
     return dict(out, validation=v, caution=caution)
 
 
@@ -270,11 +275,19 @@ def _with_pooled(own: dict | None, pooled: dict | None) -> dict | None:
     return own if pooled is None else dict(own, pooled=pooled)
 
 
-def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], policy: str | None) -> dict | None:
+def policy_ceiling(pairs: list[dict]) -> dict:
+    """One policy's rank_ceiling over its pairs: how well a perfect score could rank them (RANKS_RHO's bar) given
+    the binomial noise of their success rates."""
+    return rank_ceiling([p["success_rate"] for p in pairs], [p["episodes"] for p in pairs], bar=-RANKS_RHO)
+
+
+def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], policy: str | None,
+                     pairs: list[dict] = ()) -> dict | None:
     """A calibration with how its metric fared on the pairs it was fitted on (``validation``): for one policy's,
     the metric's Spearman rho over that policy's domains (None where it has no order: has_order), whether that
-    ranks (RANKS_RHO), and how many of its pairs the leave-one-domain-out loop predicted within 10 points; for the
-    pooled one (policy None), the pooled Pearson r and the loop's hit rate over every pair."""
+    ranks (RANKS_RHO), how well a perfect score could have ranked them (policy_ceiling), and how many of its pairs
+    the leave-one-domain-out loop predicted within 10 points; for the pooled one (policy None), the pooled Pearson r
+    and the loop's hit rate over every pair."""
     if cal is None:
         return None
     mine = [p for p in predictions if policy is None or p["policy"] == policy]
@@ -283,7 +296,8 @@ def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], po
         v.update(pearson=scores["pearson"], policies=len(scores["spearman_within"]))
     else:
         rho = scores["spearman_within"].get(policy)
-        v.update(domains=cal["pairs"], spearman=rho, ranks=rho is not None and rho <= RANKS_RHO)
+        v.update(domains=cal["pairs"], spearman=rho, ranks=rho is not None and rho <= RANKS_RHO,
+                 rank_ceiling=policy_ceiling([p for p in pairs if p["policy"] == policy]))
     return dict(cal, validation=v)
 
 
@@ -304,7 +318,7 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
     hits = [p["within_10"] for p in lodo["predictions"]]
     pooled = _with_validation(fit(pairs, headline), scores[headline], lodo["predictions"], None)
     cals = {pol: _with_pooled(_with_validation(fit([p for p in pairs if p["policy"] == pol], headline),
-                                               scores[headline], lodo["predictions"], pol), pooled)
+                                               scores[headline], lodo["predictions"], pol, pairs), pooled)
             for pol in sorted({p["policy"] for p in pairs})}
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
@@ -318,7 +332,8 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
 
 def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
-    its figures, and the calibrations per policy and pooled. The same for the metrics a log without commanded
+    its figures, the calibrations per policy and pooled, and each policy's rank ceiling (policy_ceiling: how
+    well its measured successes could be ranked at all). The same for the metrics a log without commanded
     actions has (``label_free``): each calibration carries that one as its ``fallback``. Each pair's gap gains its
     derived metrics (log scale, weighted misses) in place."""
     for p in pairs:
@@ -331,8 +346,10 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
         cals = {pol: dict(c, fallback=_with_envelope(fb_cal["per_policy"].get(pol), pairs, pol, free))
                 if c is not None else None for pol, c in cals.items()}
         label_free = dict(headline=fb_figures, lodo_predictions=fb_lodo["predictions"])
+    ceilings = {pol: policy_ceiling([p for p in pairs if p["policy"] == pol])
+                for pol in sorted({p["policy"] for p in pairs})}
     return dict(pairs=pairs, metrics=cal["scores"], headline=figures, lodo_predictions=lodo["predictions"],
-                calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free)
+                calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free, rank_ceilings=ceilings)
 
 
 def held_out_policies(pairs: list[dict], held, metrics=METRICS) -> dict:
@@ -354,6 +371,7 @@ def held_out_policies(pairs: list[dict], held, metrics=METRICS) -> dict:
         preds = [predict(pooled, g)["predicted_success"] for g in x]
         hits = [s is not None and abs(s - t) <= 0.10 for s, t in zip(preds, y)]
         out[pol] = dict(pairs=len(keep), spearman=_num(spearman(x, y)) if has_order(keep) else None,
+                        rank_ceiling=policy_ceiling(keep),
                         pooled_within_10=int(sum(hits)), pooled_refused=sum(s is None for s in preds),
                         success_range=[float(y.min()), float(y.max())] if len(y) else None)
     return dict(metric=metric, chosen_on=sorted({p["policy"] for p in rest}), policies=out)
@@ -371,6 +389,6 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "add_derived", "choose", "envelope",
-           "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "predict", "predicted_success",
-           "rank_score", "summarize"]
+__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "add_derived", "choose",
+           "envelope", "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "policy_ceiling",
+           "predict", "predicted_success", "rank_score", "summarize"]

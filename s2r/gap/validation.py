@@ -50,4 +50,27 @@ def mmrv(proxy, success) -> float:
     return float(worst.mean())
 
 
-__all__ = ["mmrv", "pearson", "ranks", "spearman"]
+def rank_ceiling(success, episodes, bar: float = 0.8, draws: int = 1000) -> dict:
+    """How well any score could rank these measured success rates (one policy's, over its domains), given that each
+    is a binomial estimate from ``episodes`` episodes. ``reliability``: the share of the rates' variance across
+    domains that is not binomial noise (1 - mean p(1-p)/(n-1) / var p; classical test theory). The true rates are
+    estimated as the measured ones shrunk toward their mean so that their variance is the reliable part; a perfect
+    score (the true rates themselves) is then ranked against ``draws`` binomial re-measurements: ``median_rho``,
+    the Spearman rho it reaches in the median draw, and ``reaches``, the share of draws where its rho is at least
+    ``bar``. A ceiling under the bar says that more episodes per domain, not another score, is what that policy's
+    ranking needs. Seeded: the same table gives the same ceiling."""
+    s, n = np.asarray(success, np.float64), np.asarray(episodes, np.float64)
+    var = s.var(ddof=1) if len(s) > 1 else 0.0
+    noise = float(np.mean(s * (1 - s) / np.maximum(n - 1, 1)))
+    if len(s) < 3 or var <= 0:
+        return dict(reliability=0.0, median_rho=None, reaches=0.0, noise_sd=noise ** 0.5, success_sd=float(var) ** 0.5)
+    rel = max(0.0, 1.0 - noise / var)
+    true = np.clip(s.mean() + rel ** 0.5 * (s - s.mean()), 0, 1)
+    rng = np.random.default_rng(0)
+    rhos = np.array([spearman(true, rng.binomial(n.astype(int), true) / n) for _ in range(draws)])
+    rhos = np.where(np.isfinite(rhos), rhos, 0.0)  # a draw with every rate equal ranks nothing
+    return dict(reliability=float(rel), median_rho=float(np.median(rhos)), reaches=float(np.mean(rhos >= bar)),
+                noise_sd=noise ** 0.5, success_sd=float(var ** 0.5))
+
+
+__all__ = ["mmrv", "pearson", "rank_ceiling", "ranks", "spearman"]
