@@ -148,6 +148,13 @@ def test_pad_misses_resolve_the_error_on_the_gripper_axes_by_hand():
     assert ole["late_pad_miss_fraction"] == pytest.approx(1 / 2) and ole["early_pad_miss_fraction"] == 0.0
     v = gap_values(dict(open_loop_error=ole))
     assert v["weighted_pad_miss_0.5"] == pytest.approx(0.5) and v["weighted_pad_miss_1.0"] == pytest.approx(0.5)
+    # the pad excess, log2 of the error over its axis's tolerance beyond 1: 2 cm across the pads is one doubling,
+    # 2 cm along the closing axis (0.62 of its slack) none
+    assert ole["pad_excess"] == pytest.approx(1 / 3) and ole["late_pad_excess"] == pytest.approx(1 / 2)
+    assert ole["early_pad_excess"] == 0.0 and v["weighted_pad_excess_0.5"] == pytest.approx(0.5)
+    far = policy.copy()
+    far[1, 0], far[2, -1] = 0.08, 1.0  # 8 cm across the pads (three doublings), and the close left open (one)
+    assert open_loop_agreement(far, logged, scale, tcp_quat=quat)["late_pad_excess"] == pytest.approx((3 + 1) / 2)
     blind = open_loop_agreement(policy, logged, scale)  # no joint states at all: no pad misses, said as None
     assert blind["pad_miss_fraction"] is None
     assert gap_values(dict(open_loop_error=blind))["weighted_pad_miss_0.5"] is None

@@ -59,13 +59,15 @@ EARLY_WEIGHTS = tuple(round(0.1 * k, 1) for k in range(11))
 slide, the close, the lift) is final, an early one (the approach) is looked at again from nearer and corrected in
 part, by how much depends on the policy and the look; the leave-one-domain-out loop picks w with the metric, on
 the other domains (0: late misses alone; 1: every miss alike; docs/decisions.md, 2026-12-18 late morning);
-``weighted_pad_miss_<w>`` the same of the pad misses (the error on the gripper's axes: s2r.gap.metrics.pad_misses)"""
+``weighted_pad_miss_<w>`` the same of the pad misses (the error on the gripper's axes: s2r.gap.metrics.pad_misses),
+``weighted_pad_excess_<w>`` of the pad excess (how far beyond the pads' tolerance: s2r.gap.metrics.pad_error_ratio)"""
 
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
            "slide_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction",
            *(f"log_{m}" for m in LOG_SCALE), *(f"weighted_miss_{w}" for w in EARLY_WEIGHTS),
-           *(f"weighted_pad_miss_{w}" for w in EARLY_WEIGHTS))
+           *(f"weighted_pad_miss_{w}" for w in EARLY_WEIGHTS), "pad_excess", "late_pad_excess",
+           *(f"weighted_pad_excess_{w}" for w in EARLY_WEIGHTS))
 
 
 def gap_values(gap: dict) -> dict:
@@ -78,7 +80,8 @@ def gap_values(gap: dict) -> dict:
              rel_miss_fraction=ole.get("rel_miss_fraction"), late_miss_fraction=ole.get("late_miss_fraction"),
              early_miss_fraction=ole.get("early_miss_fraction"), pad_miss_fraction=ole.get("pad_miss_fraction"),
              late_pad_miss_fraction=ole.get("late_pad_miss_fraction"),
-             early_pad_miss_fraction=ole.get("early_pad_miss_fraction"),
+             early_pad_miss_fraction=ole.get("early_pad_miss_fraction"), pad_excess=ole.get("pad_excess"),
+             late_pad_excess=ole.get("late_pad_excess"), early_pad_excess=ole.get("early_pad_excess"),
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"))
     return add_derived(v)
 
@@ -89,11 +92,12 @@ def add_derived(values: dict) -> dict:
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
-    for kind in ("", "pad_"):
-        late, early = values.get(f"late_{kind}miss_fraction"), values.get(f"early_{kind}miss_fraction")
+    for name, late_key, early_key in (("weighted_miss", "late_miss_fraction", "early_miss_fraction"),
+                                      ("weighted_pad_miss", "late_pad_miss_fraction", "early_pad_miss_fraction"),
+                                      ("weighted_pad_excess", "late_pad_excess", "early_pad_excess")):
+        late, early = values.get(late_key), values.get(early_key)
         for w in EARLY_WEIGHTS:
-            values.setdefault(f"weighted_{kind}miss_{w}",
-                              None if late is None or early is None else float(late + w * early))
+            values.setdefault(f"{name}_{w}", None if late is None or early is None else float(late + w * early))
     return values
 
 

@@ -128,7 +128,8 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     and the lift: no later look corrects them), ``early_miss_fraction`` the frames before (the approach, which the
     closed loop looks at again: the calibration weighs the two, ``weighted_miss_*``). With the frames' tcp
     orientation (``tcp_quat``, w x y z, from the log's joint states; NaN rows where a frame had none) the same three
-    are also counted as *pad misses* (``pad_*``, see ``pad_misses``)."""
+    are also counted as *pad misses* (``pad_*``, see ``pad_misses``), and as the mean *pad excess* (how far beyond
+    the pads' tolerance: ``pad_error_ratio``)."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
@@ -150,16 +151,20 @@ def _mean_over(x: np.ndarray, frames: np.ndarray) -> Optional[float]:
 
 
 def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
-    none = dict(pad_miss_fraction=None, late_pad_miss_fraction=None, early_pad_miss_fraction=None)
+    none = dict(pad_miss_fraction=None, late_pad_miss_fraction=None, early_pad_miss_fraction=None,
+                pad_excess=None, late_pad_excess=None, early_pad_excess=None)
     if tcp_quat is None:
         return none
     known = np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
     if not known.any():
         return none
-    miss = pad_misses(policy[known, :3] - logged[known, :3], np.asarray(tcp_quat)[known], tolerance_m) | grip[known]
-    late = late[known]
+    ratio = pad_error_ratio(policy[known, :3] - logged[known, :3], np.asarray(tcp_quat)[known], tolerance_m)
+    miss, late = (ratio > 1) | grip[known], late[known]
+    # how far beyond the pads' tolerance, in doublings of it; a wrong open/close decision counts as one
+    excess = np.log2(np.maximum(ratio, 1.0)) + grip[known]
     return dict(pad_miss_fraction=float(miss.mean()), late_pad_miss_fraction=_mean_over(miss, late),
-                early_pad_miss_fraction=_mean_over(miss, ~late))
+                early_pad_miss_fraction=_mean_over(miss, ~late), pad_excess=float(excess.mean()),
+                late_pad_excess=_mean_over(excess, late), early_pad_excess=_mean_over(excess, ~late))
 
 
 def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
@@ -167,6 +172,13 @@ def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = 
     ``tolerance_m`` across the pads (tcp x) or in height (tcp z), more than CLOSING_SLACK_M along the closing axis
     (tcp y). The isotropic miss counts a centimetre along the closing axis, which the open fingers close away,
     as much as one across the pads, which puts the dice beside them."""
+    return pad_error_ratio(err_base, tcp_quat, tolerance_m) > 1
+
+
+def pad_error_ratio(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
+    """Per frame, the error on the gripper's axes over what the fingers tolerate along each (pad_misses), the
+    largest of the three: above 1 a pad miss. Its log2 beyond 1 is the *pad excess*: a miss fraction saturates for
+    a policy that misses on every frame in every look; how far it misses still orders its looks."""
     w, x, y, z = np.asarray(tcp_quat, np.float64).T
     # the tcp's axes in the base frame (the columns of its rotation matrix), then the error along each
     ax = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], 1)
@@ -174,7 +186,7 @@ def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = 
     az = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], 1)
     e = np.asarray(err_base, np.float64)
     ex, ey, ez = (np.abs((e * a).sum(1)) for a in (ax, ay, az))
-    return (ex > tolerance_m) | (ez > tolerance_m) | (ey > CLOSING_SLACK_M)
+    return np.maximum(np.maximum(ex, ez) / tolerance_m, ey / CLOSING_SLACK_M)
 
 
 def slide_frames(gripper: np.ndarray) -> np.ndarray:
