@@ -89,17 +89,22 @@ def main() -> None:
     ap.add_argument("--checkpoint", nargs="+", default=[], metavar="NAME=PATH",
                     help="more policies from existing checkpoints (dagger_final=runs/x/checkpoints/latest.pt)")
     ap.add_argument("--only", nargs="+", choices=list(POLICIES))
+    ap.add_argument("--set", default="policies",
+                    help="the key of results/transfer_policies.json they are recorded under (a set remade on another "
+                         "machine gets its own, so the bundles an earlier table used stay described)")
     args = ap.parse_args()
     names = args.only if args.only is not None else POLICIES
     made = [make(n, POLICIES[n], args.out, args.recipe_run) for n in names]
     if args.recipe_run:
         made += from_recipe(args.recipe_run, args.out)
     made += [exported(n, Path(p), args.out) for n, p in (c.split("=", 1) for c in args.checkpoint)]
-    # merged by name into what earlier invocations recorded (one policy at a time is a valid way to build the set)
+    # merged by name into what earlier invocations recorded under --set (one policy at a time is a valid way to
+    # build a set); the file's other sets and notes are kept
     path = ROOT / "results" / "transfer_policies.json"
-    old = json.loads(path.read_text())["policies"] if path.exists() else []
-    keep = [p for p in old if p["name"] not in {m["name"] for m in made}]
-    write_json(path, dict(date=time.strftime("%Y-%m-%d"), policies=keep + made))
+    record = json.loads(path.read_text()) if path.exists() else {}
+    keep = [p for p in record.get(args.set, []) if p["name"] not in {m["name"] for m in made}]
+    record.update({args.set: keep + made, "date": time.strftime("%Y-%m-%d")})
+    write_json(path, record)
     for m in made:
         print(f"{m['name']:<14} {m['bundle']}  {m.get('held_out_success_own_profile', '')}")
 
