@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from s2r.gap.calibration import held_out_policies  # noqa: E402
+from s2r.gap.calibration import RANKS_RHO, held_out_policies  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.randomizers.profiles import domain_names  # noqa: E402
 from s2r.transfer import verdict_lines  # noqa: E402
@@ -65,7 +65,7 @@ def held_out_lines(h: dict) -> list[str]:
     for pol, r in h["policies"].items():
         lines.append(f"  {pol}: success {r['success_range']}, Spearman rho {r['spearman']}, the others' pooled line "
                      f"within 10 points on {r['pooled_within_10']} of {r['pairs']} ({r['pooled_refused']} refused); a "
-                     f"perfect score would rank it at rho >= 0.8 in {r['rank_ceiling']['reaches']:.0%} of "
+                     f"perfect score would rank it at rho >= {-RANKS_RHO} in {r['rank_ceiling']['reaches']:.0%} of "
                      "re-measurements")
     return lines
 

@@ -36,9 +36,11 @@ POLICIES = {  # name -> s2r train flags (400-demo clones under none / light / fu
     "full_bc8": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "8"],
     "full_bc20": ["--profile", "full", "--demo-episodes", "2500", "--bc-epochs", "20"],
 }
-SHARED_DEMOS = {"full_bc8": None, "full_bc20": "full_bc8"}
-"""whose demos.npz each clones, linked: full_bc8 the --recipe-run's (2,500 demos under `full`) when one is given, else
-its own; full_bc20 full_bc8's, so the two differ only in epochs (8 of 20; 4 epochs: 0% under full, not kept)"""
+RECIPE_DEMOS = {"full_bc8"}
+"""cloned from the --recipe-run's demos.npz (the default recipe's 2,500 demos under `full`, linked) when one is given,
+else from their own (8 epochs of 20; 4 epochs: 0% under full, not kept)"""
+SHARED_DEMOS = {"full_bc20": "full_bc8"}
+"""cloned from another policy's demos.npz (linked), so that the two differ only in epochs"""
 
 
 def s2r(*args: str) -> None:
@@ -47,8 +49,8 @@ def s2r(*args: str) -> None:
 
 def make(name: str, flags: list[str], out: Path, recipe_run: Path | None = None) -> dict:
     run_dir, bundle = out / "runs" / name, out / "bundles" / name
-    source = recipe_run if name in SHARED_DEMOS and SHARED_DEMOS[name] is None else None
-    if SHARED_DEMOS.get(name):
+    source = recipe_run if name in RECIPE_DEMOS else None
+    if name in SHARED_DEMOS:
         source = out / "runs" / SHARED_DEMOS[name]
         if not (source / "demos.npz").exists():
             raise SystemExit(f"{name} clones {SHARED_DEMOS[name]}'s demos: make {SHARED_DEMOS[name]} first")

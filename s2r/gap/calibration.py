@@ -285,13 +285,20 @@ def policy_ceiling(pairs: list[dict]) -> dict:
     return rank_ceiling([p["success_rate"] for p in pairs], [p["episodes"] for p in pairs], bar=-RANKS_RHO)
 
 
+def rank_ceilings(pairs: list[dict]) -> dict:
+    """{policy: policy_ceiling} over these pairs. It depends on the successes alone, not on any metric, so a verdict
+    computes it once for all its metrics and calibrations."""
+    return {pol: policy_ceiling([p for p in pairs if p["policy"] == pol])
+            for pol in sorted({p["policy"] for p in pairs})}
+
+
 def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], policy: str | None,
-                     pairs: list[dict] = ()) -> dict | None:
+                     ceiling: dict | None = None) -> dict | None:
     """A calibration with how its metric fared on the pairs it was fitted on (``validation``): for one policy's,
     the metric's Spearman rho over that policy's domains (None where it has no order: has_order), whether that
-    ranks (RANKS_RHO), how well a perfect score could have ranked them (policy_ceiling), and how many of its pairs
-    the leave-one-domain-out loop predicted within 10 points; for the pooled one (policy None), the pooled Pearson r
-    and the loop's hit rate over every pair."""
+    ranks (RANKS_RHO), how well a perfect score could have ranked them (``ceiling``: its policy_ceiling), and how
+    many of its pairs the leave-one-domain-out loop predicted within 10 points; for the pooled one (policy None), the
+    pooled Pearson r and the loop's hit rate over every pair."""
     if cal is None:
         return None
     mine = [p for p in predictions if policy is None or p["policy"] == policy]
@@ -301,7 +308,7 @@ def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], po
     else:
         rho = scores["spearman_within"].get(policy)
         v.update(domains=cal["pairs"], spearman=rho, ranks=rho is not None and rho <= RANKS_RHO,
-                 rank_ceiling=policy_ceiling([p for p in pairs if p["policy"] == policy]))
+                 rank_ceiling=ceiling)
     return dict(cal, validation=v)
 
 
@@ -309,9 +316,11 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 """metrics a log without the commanded actions still has (the open-loop ones compare the policy with them)"""
 
 
-def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
+def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None) -> tuple[dict, dict, dict]:
     """(the headline's figures, its metric under ``metric``; the leave-one-domain-out picks and predictions;
-    dict(per_policy=its calibrations, pooled=the pooled one, scores=every metric's scores))."""
+    dict(per_policy=its calibrations, pooled=the pooled one, scores=every metric's scores)). ``ceilings``: the
+    pairs' rank_ceilings, where the caller has them already."""
+    ceilings = rank_ceilings(pairs) if ceilings is None else ceilings
     scores = {m: metric_scores(pairs, m) for m in metrics}
     lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
                                                                                                  predictions=[])
@@ -322,7 +331,7 @@ def _verdict(pairs: list[dict], metrics) -> tuple[dict, dict, dict]:
     hits = [p["within_10"] for p in lodo["predictions"]]
     pooled = _with_validation(fit(pairs, headline), scores[headline], lodo["predictions"], None)
     cals = {pol: _with_pooled(_with_validation(fit([p for p in pairs if p["policy"] == pol], headline),
-                                               scores[headline], lodo["predictions"], pol, pairs), pooled)
+                                               scores[headline], lodo["predictions"], pol, ceilings[pol]), pooled)
             for pol in sorted({p["policy"] for p in pairs})}
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
@@ -342,16 +351,15 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
     derived metrics (log scale, weighted misses) in place."""
     for p in pairs:
         add_derived(p["gap"])
-    figures, lodo, cal = _verdict(pairs, metrics)
+    ceilings = rank_ceilings(pairs)
+    figures, lodo, cal = _verdict(pairs, metrics, ceilings)
     cals, label_free = cal["per_policy"], None
     free = [m for m in metrics if m in LABEL_FREE]
     if free and figures["metric"] not in free:
-        fb_figures, fb_lodo, fb_cal = _verdict(pairs, free)
+        fb_figures, fb_lodo, fb_cal = _verdict(pairs, free, ceilings)
         cals = {pol: dict(c, fallback=_with_envelope(fb_cal["per_policy"].get(pol), pairs, pol, free))
                 if c is not None else None for pol, c in cals.items()}
         label_free = dict(headline=fb_figures, lodo_predictions=fb_lodo["predictions"])
-    ceilings = {pol: policy_ceiling([p for p in pairs if p["policy"] == pol])
-                for pol in sorted({p["policy"] for p in pairs})}
     return dict(pairs=pairs, metrics=cal["scores"], headline=figures, lodo_predictions=lodo["predictions"],
                 calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free, rank_ceilings=ceilings)
 
@@ -395,4 +403,4 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 
 __all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "add_derived", "choose",
            "envelope", "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "policy_ceiling",
-           "predict", "predicted_success", "rank_score", "summarize"]
+           "predict", "predicted_success", "rank_ceilings", "rank_score", "summarize"]
