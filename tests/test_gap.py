@@ -174,3 +174,36 @@ def test_the_rank_ceiling_is_what_the_binomial_noise_of_the_successes_leaves_to_
     wide = rank_ceiling([0.45, 0.65, 0.35, 0.61, 0.39, 0.59], [1000] * 6)
     assert wide["reliability"] > 0.9 and wide["reaches"] > 0.5
     assert rank_ceiling([0.5, 0.6], [100, 100])["median_rho"] is None  # two domains: nothing to rank
+
+
+def test_test_time_augmentation_views_and_misses_by_hand():
+    """tta_views: a dimmed copy (x0.8, rounded) and a noisy one seeded by each frame's stamp, so a frame gets the
+    same noise in any batch; tta_frame_stats: a view misses where its tcp target moves by more than 1 cm or its
+    gripper decision flips; gap_values reads the summary and mixes it into pad_tta_<w>_<c>."""
+    from s2r.gap.calibration import gap_values
+    from s2r.gap.metrics import TTA_NOISE, tta_frame_stats, tta_summary, tta_views
+
+    imgs = np.full((3, 8, 8, 3), 100, np.uint8)
+    imgs[1] = 255
+    v = tta_views(imgs, [10, 20, 30])
+    assert v["dim"][0].max() == 80 and v["dim"][1].min() == 204
+    alone = tta_views(imgs[2:], [30])["noise"][0]
+    assert np.array_equal(alone, v["noise"][2]) and not np.array_equal(v["noise"][0], v["noise"][2])
+    assert abs(float(v["noise"][0].astype(float).std()) - TTA_NOISE) < 2.0 and v["noise"][1].max() == 255
+    base = np.zeros((3, 7))
+    base[:, -1] = 1
+    noise, dim = base.copy(), base.copy()
+    noise[0, 0] = 0.02  # 2 cm: a miss
+    noise[1, 1] = 0.005  # 5 mm: no miss
+    dim[2, -1] = -1  # the gripper decision flips: a miss
+    shift, miss = tta_frame_stats(base, dict(noise=noise, dim=dim))
+    assert np.allclose(shift[:, 0], [0.02, 0.005, 0.0]) and np.allclose(shift[:, 1], 0.0)
+    assert miss.tolist() == [[True, False], [False, False], [False, True]]
+    s = tta_summary(shift, miss)
+    assert s["miss_fraction"] == pytest.approx(2 / 6) and s["per_view"]["noise"]["miss_fraction"] == pytest.approx(1 / 3)
+    assert s["shift_m"] == pytest.approx(0.025 / 6)
+    ole = dict(late_pad_miss_fraction=0.4, early_pad_miss_fraction=0.6)
+    g = gap_values(dict(open_loop_error=ole, tta=s))
+    assert g["tta_miss_fraction"] == pytest.approx(1 / 3)
+    assert g["pad_tta_0.5_2.0"] == pytest.approx(0.4 + 0.5 * 0.6 + 2.0 / 3)
+    assert gap_values(dict(open_loop_error=ole))["pad_tta_0.5_1.0"] is None  # a replay without --tta

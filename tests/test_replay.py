@@ -78,6 +78,7 @@ def test_replay_cli_reports_each_topic_and_writes_actions(bundle, tmp_path):
         assert by[t]["frames"] == 5 and by[t]["failed_frames"] == 0
         g = by[t]["gap"]
         assert np.isfinite(g["frechet"]) and np.isfinite(g["kid"]) and "color" in g and "ood" in g
+        assert 0 <= g["tta"]["miss_fraction"] <= 1 and set(g["tta"]["per_view"]) == {"noise", "dim"}
         assert by[t]["camera_info"] and by[t]["crop"]["note"].startswith("CameraInfo")
         for fig in by[t]["figures"].values():
             assert cv2.imread(str(out / fig)) is not None

@@ -35,6 +35,9 @@ class ReplayConfig:
     copy_camera: bool = True
     """copy the camera messages into replay.mcap beside the action channel"""
     figures: bool = True
+    tta: bool = True
+    """ask the policy again on two perturbed copies of each frame (pixel noise, a dimmer exposure) and report how
+    often its action moves (the gap's ``tta``: label-free, policy-sensitive); three times the inference"""
     max_frames: int = 0
     """stop each topic after this many frames (0: all)"""
     rerun: Optional[Path] = None

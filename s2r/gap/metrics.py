@@ -15,6 +15,9 @@
   Where the log's joint states give the tcp's orientation, also the *pad misses*: the same error resolved on the
   gripper's axes, with the tolerance the fingers have along each (tight across the pads and in height, the open
   stroke's slack along the closing axis).
+- Test-time augmentation (label-free, policy-sensitive): how far the policy's action moves when its input frame is
+  perturbed a little (seeded pixel noise, a dimmer exposure): a look the policy has learned to read gives the same
+  action through such perturbations; one it reads near the edge of what it knows does not.
 """
 
 from __future__ import annotations
@@ -251,3 +254,42 @@ class ColorStats:
 
     def gap_to(self, ref: dict) -> dict:
         return color_gap(self.hist, ref["color_hist"], self.mean, self.std, ref["color_mean"], ref["color_std"])
+
+
+TTA_NOISE = 8.0
+"""the pixel noise view's std (0-255 units)"""
+TTA_DIM = 0.8
+"""the dim view's gain on every pixel"""
+TTA_VIEWS = ("noise", "dim")
+
+
+def tta_views(images: np.ndarray, stamps) -> dict:
+    """The perturbed copies of a batch of uint8 frames [N, H, W, C] the policy is asked again on: ``noise`` adds
+    N(0, TTA_NOISE) per pixel, seeded by each frame's stamp (ns; the same frame gets the same noise whatever the
+    batch it came in), ``dim`` scales the exposure by TTA_DIM."""
+    x = images.astype(np.float32)
+    noise = np.stack([np.random.default_rng([int(t) & 0xFFFFFFFF, int(t) >> 32]).normal(0.0, TTA_NOISE, x.shape[1:])
+                      for t in stamps]).astype(np.float32) if len(x) else np.zeros_like(x)
+    return dict(noise=np.clip(np.round(x + noise), 0, 255).astype(np.uint8),
+                dim=np.clip(np.round(x * TTA_DIM), 0, 255).astype(np.uint8))
+
+
+def tta_frame_stats(base: np.ndarray, views: dict, tolerance_m: float = MISS_TOLERANCE_M) -> tuple:
+    """Per frame and view (columns in TTA_VIEWS order): how far the tcp target of the action on the perturbed frame
+    lies from the one on the frame itself (m), and whether that *misses* it (moved by more than ``tolerance_m``, or
+    the gripper decision flipped). Actions in physical units with the contract's layout (ee.dx, ee.dy, ee.dz first,
+    the gripper last)."""
+    shift = np.stack([np.linalg.norm(views[v][:, :3] - base[:, :3], axis=1) for v in TTA_VIEWS], 1)
+    flip = np.stack([np.sign(views[v][:, -1]) != np.sign(base[:, -1]) for v in TTA_VIEWS], 1)
+    return shift, (shift > tolerance_m) | flip
+
+
+def tta_summary(shift_m: np.ndarray, miss: np.ndarray) -> dict:
+    """The topic's test-time augmentation figures from per-frame, per-view misses and tcp shifts (m)."""
+    return dict(miss_fraction=float(miss.mean()), shift_m=float(shift_m.mean()),
+                per_view={v: dict(miss_fraction=float(miss[:, i].mean()), shift_m=float(shift_m[:, i].mean()))
+                          for i, v in enumerate(TTA_VIEWS)},
+                views=dict(noise_std=TTA_NOISE, dim_gain=TTA_DIM),
+                note=f"the policy asked again on each frame with pixel noise (std {TTA_NOISE:g}/255) and dimmed x{TTA_DIM:g}: "
+                     f"miss_fraction, the share of (frame, view) whose tcp target moves by more than "
+                     f"{MISS_TOLERANCE_M * 100:g} cm or whose gripper decision flips; shift_m, the mean move")
