@@ -179,7 +179,8 @@ def test_the_rank_ceiling_is_what_the_binomial_noise_of_the_successes_leaves_to_
 def test_test_time_augmentation_views_and_misses_by_hand():
     """tta_views: a dimmed copy (x0.8, rounded) and a noisy one seeded by each frame's stamp, so a frame gets the
     same noise in any batch; tta_frame_stats: a view misses where its tcp target moves by more than 1 cm or its
-    gripper decision flips; gap_values reads the summary and mixes it into pad_tta_<w>_<c>."""
+    gripper decision flips; the robust pad misses count a frame where the action on it or on any copy misses the
+    logged one, weighted late + w * early as the plain ones."""
     from s2r.gap.calibration import gap_values
     from s2r.gap.metrics import TTA_NOISE, tta_frame_stats, tta_summary, tta_views
 
@@ -200,10 +201,27 @@ def test_test_time_augmentation_views_and_misses_by_hand():
     assert np.allclose(shift[:, 0], [0.02, 0.005, 0.0]) and np.allclose(shift[:, 1], 0.0)
     assert miss.tolist() == [[True, False], [False, False], [False, True]]
     s = tta_summary(shift, miss)
-    assert s["miss_fraction"] == pytest.approx(2 / 6) and s["per_view"]["noise"]["miss_fraction"] == pytest.approx(1 / 3)
+    assert s["miss_fraction"] == pytest.approx(2 / 6)
+    assert s["per_view"]["noise"]["miss_fraction"] == pytest.approx(1 / 3)
     assert s["shift_m"] == pytest.approx(0.025 / 6)
-    ole = dict(late_pad_miss_fraction=0.4, early_pad_miss_fraction=0.6)
+    assert gap_values(dict(tta=s))["tta_miss_fraction"] == pytest.approx(1 / 3)
+    from s2r.gap.metrics import open_loop_agreement
+
+    scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
+    logged = np.zeros((4, 7))
+    logged[:, 2] = [-0.15, -0.05, 0.0, 0.08]  # approach, slide, close, lift
+    logged[:, -1] = [1, 1, -1, -1]
+    quat = np.tile([1.0, 0, 0, 0], (4, 1))  # the tcp's axes are the base's: x across the pads
+    policy = logged.copy()
+    views = np.stack([logged, logged], 1)
+    views[1, 0, 0] = 0.02  # the slide's noisy copy 2 cm across the pads: a robust miss
+    views[0, 1, 1] = 0.02  # the approach's dim copy 2 cm along the closing axis: inside its slack, no miss
+    views[3, 1, -1] = 1  # the lift's dim copy opens the gripper: a robust miss
+    ole = open_loop_agreement(policy, logged, scale, tcp_quat=quat, views=views)
+    assert ole["pad_miss_fraction"] == 0.0 and ole["tta_pad_miss_fraction"] == pytest.approx(2 / 4)
+    assert ole["late_tta_pad_miss_fraction"] == pytest.approx(2 / 3) and ole["early_tta_pad_miss_fraction"] == 0.0
     g = gap_values(dict(open_loop_error=ole, tta=s))
-    assert g["tta_miss_fraction"] == pytest.approx(1 / 3)
-    assert g["pad_tta_0.5_2.0"] == pytest.approx(0.4 + 0.5 * 0.6 + 2.0 / 3)
-    assert gap_values(dict(open_loop_error=ole))["pad_tta_0.5_1.0"] is None  # a replay without --tta
+    assert g["weighted_tta_pad_miss_0.5"] == pytest.approx(2 / 3) and g["weighted_pad_miss_0.5"] == 0.0
+    assert open_loop_agreement(policy, logged, scale, tcp_quat=quat)["tta_pad_miss_fraction"] is None
+    assert gap_values(dict(open_loop_error=dict(late_pad_miss_fraction=0.4, early_pad_miss_fraction=0.6)))[
+        "weighted_tta_pad_miss_0.5"] is None  # a replay with --no-tta

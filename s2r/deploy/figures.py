@@ -167,25 +167,29 @@ def markdown_report(report: dict) -> str:
              "those on simulated frames under the training randomization (0 = indistinguishable; the sim-vs-sim "
              "baseline shows the noise floor). An **OOD score** above 1 means a frame lies further from the "
              "simulated frames than 99% of them do. **Action W1** is how far the actions on real frames are "
-             "distributed from those on simulated frames, in sim standard deviations.", ""]
+             "distributed from those on simulated frames, in sim standard deviations. **TTA misses** is how often the "
+             "policy's action moves by more than 1 cm (or its gripper decision flips) when the frame is given a "
+             "little pixel noise or a dimmer exposure: a look it reads near the edge of what it knows.", ""]
     for e in report.get("errors", []):
         lines += [f"- **{e['file']}**: {e['error']}"]
     for f in report["files"]:
         lines += ["", f"## {f['file']}", ""]
         if f.get("truncated"):
             lines += [f"**Truncated**: read up to the cut ({f.get('truncation')}).", ""]
-        lines += ["| topic | encoding | frames | failed | Fréchet (sim baseline) | KID | OOD mean / >1 | action W1 |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += ["| topic | encoding | frames | failed | Fréchet (sim baseline) | KID | OOD mean / >1 | action W1 | "
+                  "TTA misses |", "|---|---|---|---|---|---|---|---|---|"]
         for t in f["topics"]:
             g = t.get("gap")
             if g:
                 lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | "
                              f"{_num(g['frechet'], 2)} ({_num(g['frechet_sim_baseline'], 2)}) | {_num(g['kid'], 4)} | "
                              f"{g['ood']['mean']:.2f} / {g['ood']['fraction_over_1']:.0%} | "
-                             f"{g['actions']['mean_w1_over_sim_std']:.2f} |")
+                             f"{g['actions']['mean_w1_over_sim_std']:.2f} | "
+                             f"{_pct((g.get('tta') or {}).get('miss_fraction'))} |")
             else:
                 why = t.get("error") or (t.get("depth") or {}).get("note", "")
-                lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | {why} | | | |")
+                lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | {why} "
+                             "| | | | |")
         for t in f["topics"]:
             pred = t.get("prediction") or {}
             if pred.get("predicted_success") is not None:
@@ -202,6 +206,10 @@ def markdown_report(report: dict) -> str:
                 lines += ["", f"### `{t['topic']}`", "", f"Crop: {t['crop']['note']}", ""]
                 lines += [f"![{k}]({v})" for k, v in t["figures"].items()]
     return "\n".join(lines) + "\n"
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{x:.0%}"
 
 
 def _validation_text(v: dict | None) -> str:

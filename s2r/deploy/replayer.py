@@ -65,6 +65,8 @@ class TopicAccumulators:
     tta_shift: list = field(default_factory=list)
     """per batch, [frames, views]: how far the tcp target moves on the perturbed copies (s2r.gap.metrics.tta_views)"""
     tta_miss: list = field(default_factory=list)
+    tta_actions: list = field(default_factory=list)
+    """per batch, [frames, views, action]: the actions on the perturbed copies (the robust pad misses)"""
 
     def fail(self, e: Exception) -> None:
         self.failed_frames += 1
@@ -203,7 +205,7 @@ class Replayer:
 
     def _tta(self, acc: TopicAccumulators, imgs: np.ndarray, states, acts: np.ndarray, stamps: list) -> None:
         """The policy asked again on the perturbed copies of the batch; their tcp shifts and misses accumulated."""
-        from s2r.gap.metrics import tta_frame_stats, tta_views
+        from s2r.gap.metrics import TTA_VIEWS, tta_frame_stats, tta_views
 
         views = {}
         with torch.no_grad(), torch.jit.optimized_execution(False):
@@ -212,6 +214,7 @@ class Replayer:
         shift, miss = tta_frame_stats(acts, views)
         acc.tta_shift.append(shift)
         acc.tta_miss.append(miss)
+        acc.tta_actions.append(np.stack([views[v] for v in TTA_VIEWS], 1))
 
     # ------------------------------------------------------------------ per file
     def _image_topics(self, path: Path, sc) -> dict:
@@ -388,7 +391,8 @@ class Replayer:
 
         L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
         quat = np.asarray(acc.tcp_quat[-len(A):], np.float64)[near]
-        ole = open_loop_agreement(A[near], L, self.scale, tcp_quat=quat)
+        views = np.concatenate(acc.tta_actions)[-len(A):][near] if acc.tta_actions else None
+        ole = open_loop_agreement(A[near], L, self.scale, tcp_quat=quat, views=views)
         return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "

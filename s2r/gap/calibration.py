@@ -68,18 +68,17 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
            *(f"log_{m}" for m in LOG_SCALE), *(f"weighted_miss_{w}" for w in EARLY_WEIGHTS),
            *(f"weighted_pad_miss_{w}" for w in EARLY_WEIGHTS), "pad_excess", "late_pad_excess",
            *(f"weighted_pad_excess_{w}" for w in EARLY_WEIGHTS))
-TTA_MIXES = tuple((w, c) for w in (0.2, 0.5, 1.0) for c in (0.5, 1.0, 2.0))
-"""``pad_tta_<w>_<c>`` = weighted_pad_miss_<w> + c * tta_miss_fraction: the pad misses say how far the policy's
-decisions on the log's frames land from the logged ones, the test-time augmentation how close to the edge of what
-it can read the policy decides them; a look can err the first way and be corrected by the closed loop's next look
-(a camera off its calibration), or the second way (a dark room: decisions that a little noise turns), and each
-alone misorders those (docs/decisions.md, 2026-12-21). The leave-one-domain-out loop picks the mix with the metric"""
+METRICS = METRICS + ("tta_miss_fraction", "tta_shift", *(f"weighted_tta_pad_miss_{w}" for w in EARLY_WEIGHTS))
+"""the test-time augmentation's own share of moved decisions (label-free), and the weighted pad misses counted
+robustly: a frame misses where the policy's action on it or on a perturbed copy misses (s2r.gap.metrics
+.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed loop's next look
+corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two the wrong way
+round (docs/decisions.md, 2026-12-21)"""
 
-METRICS = METRICS + ("tta_miss_fraction", "tta_shift", *(f"pad_tta_{w}_{c}" for w, c in TTA_MIXES))
 
 def gap_values(gap: dict) -> dict:
     """A replay topic's ``gap`` section as {metric: value} (None where the report has none)."""
-    ood, ole = gap.get("ood") or {}, gap.get("open_loop_error") or {}
+    ood, ole, tta = gap.get("ood") or {}, gap.get("open_loop_error") or {}, gap.get("tta") or {}
     v = dict(frechet=gap.get("frechet"), kid=gap.get("kid"), ood=ood.get("mean"),
              ood_fraction=ood.get("fraction_over_1"), action_gap=(gap.get("actions") or {}).get("mean_w1_over_sim_std"),
              open_loop_error=ole.get("mean"), position_error=ole.get("position_error_m"),
@@ -90,27 +89,26 @@ def gap_values(gap: dict) -> dict:
              early_pad_miss_fraction=ole.get("early_pad_miss_fraction"), pad_excess=ole.get("pad_excess"),
              late_pad_excess=ole.get("late_pad_excess"), early_pad_excess=ole.get("early_pad_excess"),
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"),
-             tta_miss_fraction=(gap.get("tta") or {}).get("miss_fraction"), tta_shift=(gap.get("tta") or {}).get("shift_m"))
+             late_tta_pad_miss_fraction=ole.get("late_tta_pad_miss_fraction"),
+             early_tta_pad_miss_fraction=ole.get("early_tta_pad_miss_fraction"),
+             tta_miss_fraction=tta.get("miss_fraction"), tta_shift=tta.get("shift_m"))
     return add_derived(v)
 
 
 def add_derived(values: dict) -> dict:
     """``values`` with the metrics derived from others added where missing (pairs written before they existed):
-    its LOG_SCALE metrics' log10, the weighted misses (EARLY_WEIGHTS) and their mixes with the test-time
-    augmentation (TTA_MIXES)."""
+    its LOG_SCALE metrics' log10 and the weighted misses (EARLY_WEIGHTS), the robust ones among them."""
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
     for name, late_key, early_key in (("weighted_miss", "late_miss_fraction", "early_miss_fraction"),
                                       ("weighted_pad_miss", "late_pad_miss_fraction", "early_pad_miss_fraction"),
-                                      ("weighted_pad_excess", "late_pad_excess", "early_pad_excess")):
+                                      ("weighted_pad_excess", "late_pad_excess", "early_pad_excess"),
+                                      ("weighted_tta_pad_miss", "late_tta_pad_miss_fraction",
+                                       "early_tta_pad_miss_fraction")):
         late, early = values.get(late_key), values.get(early_key)
         for w in EARLY_WEIGHTS:
             values.setdefault(f"{name}_{w}", None if late is None or early is None else float(late + w * early))
-    tta = values.get("tta_miss_fraction")
-    for w, c in TTA_MIXES:
-        pad = values.get(f"weighted_pad_miss_{w}")
-        values.setdefault(f"pad_tta_{w}_{c}", None if pad is None or tta is None else float(pad + c * tta))
     return values
 
 
@@ -415,6 +413,6 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "TTA_MIXES", "add_derived",
-           "choose", "envelope", "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "policy_ceiling",
+__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "add_derived", "choose",
+           "envelope", "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "policy_ceiling",
            "predict", "predicted_success", "rank_ceilings", "rank_score", "summarize"]

@@ -120,7 +120,8 @@ with this much to spare on either side, so an error along it is closed away, not
 
 
 def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarray,
-                        tolerance_m: float = MISS_TOLERANCE_M, tcp_quat: Optional[np.ndarray] = None) -> dict:
+                        tolerance_m: float = MISS_TOLERANCE_M, tcp_quat: Optional[np.ndarray] = None,
+                        views: Optional[np.ndarray] = None) -> dict:
     """Policy vs logged actions on the same frames (in time order), both in physical units (m, rad, gripper
     command) with the contract's action layout (ee.dx..drz, gripper): per-dimension mean error over the action
     scale, the tcp position error (m), the gripper decisions' disagreement and the miss fraction; and the same
@@ -132,7 +133,10 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     closed loop looks at again: the calibration weighs the two, ``weighted_miss_*``). With the frames' tcp
     orientation (``tcp_quat``, w x y z, from the log's joint states; NaN rows where a frame had none) the same three
     are also counted as *pad misses* (``pad_*``, see ``pad_misses``), and as the mean *pad excess* (how far beyond
-    the pads' tolerance: ``pad_error_ratio``)."""
+    the pads' tolerance: ``pad_error_ratio``). With ``views`` [N, V, action] (the policy's actions on the frames'
+    perturbed copies, tta_views) the pad misses are also counted *robustly* (``tta_pad_*``): a frame misses where
+    the action on it or on any of its copies misses: a decision a little pixel noise turns is a coin toss in the
+    closed loop, whose every frame carries its own noise."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
@@ -141,6 +145,7 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     late = slide | (logged[:, -1] < 0)
     rel = (pos > tolerance_m + REL_TOLERANCE * np.linalg.norm(logged[:, :3], axis=1)) | grip
     pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m)
+    pad.update(_robust_pad_fractions(policy, views, logged, tcp_quat, late, tolerance_m))
     return dict(**pad, per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
                 rel_miss_fraction=float(rel.mean()), late_miss_fraction=_mean_over(miss, late),
@@ -168,6 +173,22 @@ def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
     return dict(pad_miss_fraction=float(miss.mean()), late_pad_miss_fraction=_mean_over(miss, late),
                 early_pad_miss_fraction=_mean_over(miss, ~late), pad_excess=float(excess.mean()),
                 late_pad_excess=_mean_over(excess, late), early_pad_excess=_mean_over(excess, ~late))
+
+
+def _robust_pad_fractions(policy, views, logged, tcp_quat, late, tolerance_m) -> dict:
+    none = dict(tta_pad_miss_fraction=None, late_tta_pad_miss_fraction=None, early_tta_pad_miss_fraction=None)
+    if views is None or tcp_quat is None:
+        return none
+    known = np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
+    if not known.any():
+        return none
+    quat, ref, late = np.asarray(tcp_quat)[known], logged[known], late[known]
+    miss = np.zeros(int(known.sum()), bool)
+    for a in [policy[known], *np.moveaxis(np.asarray(views)[known], 1, 0)]:
+        flip = np.sign(a[:, -1]) != np.sign(ref[:, -1])
+        miss |= (pad_error_ratio(a[:, :3] - ref[:, :3], quat, tolerance_m) > 1) | flip
+    return dict(tta_pad_miss_fraction=float(miss.mean()), late_tta_pad_miss_fraction=_mean_over(miss, late),
+                early_tta_pad_miss_fraction=_mean_over(miss, ~late))
 
 
 def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
@@ -290,6 +311,6 @@ def tta_summary(shift_m: np.ndarray, miss: np.ndarray) -> dict:
                 per_view={v: dict(miss_fraction=float(miss[:, i].mean()), shift_m=float(shift_m[:, i].mean()))
                           for i, v in enumerate(TTA_VIEWS)},
                 views=dict(noise_std=TTA_NOISE, dim_gain=TTA_DIM),
-                note=f"the policy asked again on each frame with pixel noise (std {TTA_NOISE:g}/255) and dimmed x{TTA_DIM:g}: "
-                     f"miss_fraction, the share of (frame, view) whose tcp target moves by more than "
+                note=f"the policy asked again on each frame with pixel noise (std {TTA_NOISE:g}/255) and dimmed "
+                     f"x{TTA_DIM:g}: miss_fraction, the share of (frame, view) whose tcp target moves by more than "
                      f"{MISS_TOLERANCE_M * 100:g} cm or whose gripper decision flips; shift_m, the mean move")
