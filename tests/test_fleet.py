@@ -48,8 +48,8 @@ def test_fleet_replay_gives_the_single_process_numbers_per_log(cluster, bundle, 
             for k in ("frechet", "kid"):
                 assert ta["gap"][k] == pytest.approx(tb["gap"][k], rel=1e-6, abs=1e-9)
             assert ta["gap"]["ood"]["mean"] == pytest.approx(tb["gap"]["ood"]["mean"], rel=1e-6)
-            if "tta" in ta["gap"]:  # the noisy view is seeded by each frame's stamp: the same on any worker
-                assert ta["gap"]["tta"]["miss_fraction"] == pytest.approx(tb["gap"]["tta"]["miss_fraction"], abs=1e-9)
+            # the noisy view is seeded by each frame's stamp: the same on any worker
+            assert ta["gap"]["tta"]["miss_fraction"] == pytest.approx(tb["gap"]["tta"]["miss_fraction"], abs=1e-9)
             assert np.allclose(ta["action_mean"], tb["action_mean"], atol=1e-6)
     files = {f["file"].rsplit("/", 1)[-1]: f for f in b["files"]}
     assert files["c_damaged.mcap"]["skipped"] and files["d_truncated.mcap"]["truncated"]
