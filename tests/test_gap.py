@@ -220,8 +220,13 @@ def test_test_time_augmentation_views_and_misses_by_hand():
     ole = open_loop_agreement(policy, logged, scale, tcp_quat=quat, views=views)
     assert ole["pad_miss_fraction"] == 0.0 and ole["tta_pad_miss_fraction"] == pytest.approx(2 / 4)
     assert ole["late_tta_pad_miss_fraction"] == pytest.approx(2 / 3) and ole["early_tta_pad_miss_fraction"] == 0.0
+    # graded: the slide's copy 2 cm across the pads is 2x the tolerance (not beyond it): half a miss; the lift's flip
+    # a whole one
+    assert ole["late_tta_graded_pad_miss"] == pytest.approx((0.5 + 1.0) / 3)
+    assert ole["early_tta_graded_pad_miss"] == 0.0
     g = gap_values(dict(open_loop_error=ole, tta=s))
     assert g["weighted_tta_pad_miss_0.5"] == pytest.approx(2 / 3) and g["weighted_pad_miss_0.5"] == 0.0
+    assert g["weighted_tta_graded_pad_miss_1.0"] == pytest.approx(0.5)
     assert open_loop_agreement(policy, logged, scale, tcp_quat=quat)["tta_pad_miss_fraction"] is None
     assert gap_values(dict(open_loop_error=dict(late_pad_miss_fraction=0.4, early_pad_miss_fraction=0.6)))[
         "weighted_tta_pad_miss_0.5"] is None  # a replay with --no-tta

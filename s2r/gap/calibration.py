@@ -68,12 +68,14 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
            *(f"log_{m}" for m in LOG_SCALE), *(f"weighted_miss_{w}" for w in EARLY_WEIGHTS),
            *(f"weighted_pad_miss_{w}" for w in EARLY_WEIGHTS), "pad_excess", "late_pad_excess",
            *(f"weighted_pad_excess_{w}" for w in EARLY_WEIGHTS))
-METRICS = METRICS + ("tta_miss_fraction", "tta_shift", *(f"weighted_tta_pad_miss_{w}" for w in EARLY_WEIGHTS))
+METRICS = METRICS + ("tta_miss_fraction", "tta_shift", *(f"weighted_tta_pad_miss_{w}" for w in EARLY_WEIGHTS),
+                     *(f"weighted_tta_graded_pad_miss_{w}" for w in EARLY_WEIGHTS))
 """the test-time augmentation's own share of moved decisions (label-free), and the weighted pad misses counted
 robustly: a frame misses where the policy's action on it or on a perturbed copy misses (s2r.gap.metrics
 .open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed loop's next look
 corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two the wrong way
-round (docs/decisions.md, 2026-12-21)"""
+round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads' tolerance, a
+whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere"""
 
 
 def gap_values(gap: dict) -> dict:
@@ -91,6 +93,8 @@ def gap_values(gap: dict) -> dict:
              slide_error=ole.get("slide_error_m"), slide_miss_fraction=ole.get("slide_miss_fraction"),
              late_tta_pad_miss_fraction=ole.get("late_tta_pad_miss_fraction"),
              early_tta_pad_miss_fraction=ole.get("early_tta_pad_miss_fraction"),
+             late_tta_graded_pad_miss=ole.get("late_tta_graded_pad_miss"),
+             early_tta_graded_pad_miss=ole.get("early_tta_graded_pad_miss"),
              tta_miss_fraction=tta.get("miss_fraction"), tta_shift=tta.get("shift_m"))
     return add_derived(v)
 
@@ -105,7 +109,9 @@ def add_derived(values: dict) -> dict:
                                       ("weighted_pad_miss", "late_pad_miss_fraction", "early_pad_miss_fraction"),
                                       ("weighted_pad_excess", "late_pad_excess", "early_pad_excess"),
                                       ("weighted_tta_pad_miss", "late_tta_pad_miss_fraction",
-                                       "early_tta_pad_miss_fraction")):
+                                       "early_tta_pad_miss_fraction"),
+                                      ("weighted_tta_graded_pad_miss", "late_tta_graded_pad_miss",
+                                       "early_tta_graded_pad_miss")):
         late, early = values.get(late_key), values.get(early_key)
         for w in EARLY_WEIGHTS:
             values.setdefault(f"{name}_{w}", None if late is None or early is None else float(late + w * early))

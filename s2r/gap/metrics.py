@@ -136,7 +136,8 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     the pads' tolerance: ``pad_error_ratio``). With ``views`` [N, V, action] (the policy's actions on the frames'
     perturbed copies, tta_views) the pad misses are also counted *robustly* (``tta_pad_*``): a frame misses where
     the action on it or on any of its copies misses: a decision a little pixel noise turns is a coin toss in the
-    closed loop, whose every frame carries its own noise."""
+    closed loop, whose every frame carries its own noise; and *graded* (``tta_graded_pad_miss``): half a miss where
+    the worst of them lies beyond the pads' tolerance, a whole one beyond twice it or with a gripper flip."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
@@ -176,19 +177,22 @@ def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
 
 
 def _robust_pad_fractions(policy, views, logged, tcp_quat, late, tolerance_m) -> dict:
-    none = dict(tta_pad_miss_fraction=None, late_tta_pad_miss_fraction=None, early_tta_pad_miss_fraction=None)
-    if views is None or tcp_quat is None:
-        return none
+    keys = ("tta_pad_miss_fraction", "late_tta_pad_miss_fraction", "early_tta_pad_miss_fraction",
+            "late_tta_graded_pad_miss", "early_tta_graded_pad_miss")
+    if views is None or tcp_quat is None or not np.isfinite(np.asarray(tcp_quat, np.float64)).all(1).any():
+        return dict.fromkeys(keys)
     known = np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
-    if not known.any():
-        return none
     quat, ref, late = np.asarray(tcp_quat)[known], logged[known], late[known]
-    miss = np.zeros(int(known.sum()), bool)
+    worst, flip = np.zeros(int(known.sum())), np.zeros(int(known.sum()), bool)
     for a in [policy[known], *np.moveaxis(np.asarray(views)[known], 1, 0)]:
-        flip = np.sign(a[:, -1]) != np.sign(ref[:, -1])
-        miss |= (pad_error_ratio(a[:, :3] - ref[:, :3], quat, tolerance_m) > 1) | flip
-    return dict(tta_pad_miss_fraction=float(miss.mean()), late_tta_pad_miss_fraction=_mean_over(miss, late),
-                early_tta_pad_miss_fraction=_mean_over(miss, ~late))
+        worst = np.maximum(worst, pad_error_ratio(a[:, :3] - ref[:, :3], quat, tolerance_m))
+        flip |= np.sign(a[:, -1]) != np.sign(ref[:, -1])
+    miss = (worst > 1) | flip
+    # half a miss beyond the pads' tolerance, a whole one beyond twice it: a policy that misses on nearly every frame
+    # (a robust miss saturates there) still has looks it misses by less
+    graded = np.where(flip | (worst > 2), 1.0, np.where(worst > 1, 0.5, 0.0))
+    return dict(zip(keys, (float(miss.mean()), _mean_over(miss, late), _mean_over(miss, ~late),
+                           _mean_over(graded, late), _mean_over(graded, ~late))))
 
 
 def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
