@@ -4,7 +4,8 @@ critic-only update, no fine-tuning), and the default recipe's own cloned and fin
 
     python scripts/make_transfer_policies.py --out runs/transfer_policies [--only none_bc1200 light_bc1200] \\
         [--recipe-run runs/learning/rl_recipe_s0] \\
-        [--checkpoint dagger_final=runs/learning/rl_dagger_only_s0/checkpoints/latest.pt]
+        [--checkpoint dagger_final=runs/learning/rl_dagger_only_s0/checkpoints/latest.pt] \\
+        [--seed 1]   # other seeds' policies, named <name>_s1: new policies for --held-out-policies
 
 `--recipe-run` adds that run's bc.pt and latest.pt (and lends full_bc8 its demos; without it full_bc8 collects its
 own 2,500); `--checkpoint` any other checkpoint under a name.
@@ -47,24 +48,25 @@ def s2r(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "s2r", *args], check=True, cwd=ROOT)
 
 
-def make(name: str, flags: list[str], out: Path, recipe_run: Path | None = None) -> dict:
-    run_dir, bundle = out / "runs" / name, out / "bundles" / name
+def make(name: str, flags: list[str], out: Path, recipe_run: Path | None = None, seed: int = 0) -> dict:
+    tag = f"_s{seed}" if seed else ""  # another seed's policy is another policy: its own name in a table
+    run_dir, bundle = out / "runs" / f"{name}{tag}", out / "bundles" / f"{name}{tag}"
     source = recipe_run if name in RECIPE_DEMOS else None
     if name in SHARED_DEMOS:
-        source = out / "runs" / SHARED_DEMOS[name]
+        source = out / "runs" / f"{SHARED_DEMOS[name]}{tag}"
         if not (source / "demos.npz").exists():
-            raise SystemExit(f"{name} clones {SHARED_DEMOS[name]}'s demos: make {SHARED_DEMOS[name]} first")
+            raise SystemExit(f"{name}{tag} clones {SHARED_DEMOS[name]}{tag}'s demos: make {SHARED_DEMOS[name]} first")
     if source is not None and not (run_dir / "demos.npz").exists():
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "demos.npz").symlink_to((source / "demos.npz").resolve())
-    cmd = ["train", "--run-dir", str(run_dir), "--seed", "0", *flags, *SHORT]
+    cmd = ["train", "--run-dir", str(run_dir), "--seed", str(seed), *flags, *SHORT]
     t0, made_now = time.time(), not bundle.exists()
     if made_now:
         if not (run_dir / "summary.json").exists():
             s2r(*cmd, *(["--resume"] if (run_dir / "config.json").exists() else []))
         s2r("export", "--checkpoint", str(run_dir / "checkpoints" / "latest.pt"), "--out", str(bundle))
     bc = json.loads((run_dir / "bc_eval.json").read_text())
-    return dict(name=name, bundle=str(bundle), command="s2r " + " ".join(cmd), commit=git_commit(),
+    return dict(name=f"{name}{tag}", bundle=str(bundle), command="s2r " + " ".join(cmd), commit=git_commit(),
                 held_out_success_own_profile=bc["success_rate"],
                 minutes=(time.time() - t0) / 60 if made_now else None)
 
@@ -91,12 +93,14 @@ def main() -> None:
     ap.add_argument("--checkpoint", nargs="+", default=[], metavar="NAME=PATH",
                     help="more policies from existing checkpoints (dagger_final=runs/x/checkpoints/latest.pt)")
     ap.add_argument("--only", nargs="+", choices=list(POLICIES))
+    ap.add_argument("--seed", type=int, default=0,
+                    help="training seed; another seed's policies are named <name>_s<seed> (new policies for a table)")
     ap.add_argument("--set", default="policies",
                     help="the key of results/transfer_policies.json they are recorded under (a set remade on another "
                          "machine gets its own, so the bundles an earlier table used stay described)")
     args = ap.parse_args()
     names = args.only if args.only is not None else POLICIES
-    made = [make(n, POLICIES[n], args.out, args.recipe_run) for n in names]
+    made = [make(n, POLICIES[n], args.out, args.recipe_run, args.seed) for n in names]
     if args.recipe_run:
         made += from_recipe(args.recipe_run, args.out)
     made += [exported(n, Path(p), args.out) for n, p in (c.split("=", 1) for c in args.checkpoint)]
