@@ -197,7 +197,7 @@ def test_test_time_augmentation_views_and_misses_by_hand():
     noise[0, 0] = 0.02  # 2 cm: a miss
     noise[1, 1] = 0.005  # 5 mm: no miss
     dim[2, -1] = -1  # the gripper decision flips: a miss
-    shift, miss = tta_frame_stats(base, dict(noise=noise, dim=dim))
+    shift, miss = tta_frame_stats(base, np.stack([noise, dim], 1))  # views in TTA_VIEWS order
     assert np.allclose(shift[:, 0], [0.02, 0.005, 0.0]) and np.allclose(shift[:, 1], 0.0)
     assert miss.tolist() == [[True, False], [False, False], [False, True]]
     s = tta_summary(shift, miss)

@@ -62,11 +62,8 @@ class TopicAccumulators:
     """per frame, ns between it and the JointState that gave the policy its state (-1: none; sim mean used)"""
     tcp_quat: list = field(default_factory=list)
     """per frame, the tcp orientation (w x y z) that state holds; NaN where the sim mean was used"""
-    tta_shift: list = field(default_factory=list)
-    """per batch, [frames, views]: how far the tcp target moves on the perturbed copies (s2r.gap.metrics.tta_views)"""
-    tta_miss: list = field(default_factory=list)
     tta_actions: list = field(default_factory=list)
-    """per batch, [frames, views, action]: the actions on the perturbed copies (the robust pad misses)"""
+    """per batch, [frames, views, action]: the actions on the perturbed copies (s2r.gap.metrics.tta_views)"""
 
     def fail(self, e: Exception) -> None:
         self.failed_frames += 1
@@ -194,7 +191,7 @@ class Replayer:
             feats, acts = self.p.module.features_and_action(batch, torch.from_numpy(states))
         feats, acts = feats.numpy(), acts.numpy()
         if self.cfg.tta:
-            self._tta(acc, imgs, torch.from_numpy(states), acts, [t for t, _ in times])
+            acc.tta_actions.append(self._tta(imgs, torch.from_numpy(states), [t for t, _ in times]))
         acc.feats.append(feats)
         acc.actions.append(acts)
         acc.color.update(imgs[..., :3])
@@ -203,18 +200,16 @@ class Replayer:
         ood = self.ood(feats)  # the scorer is the bundle's (sim reference), so each frame's score is final here
         return [(lt, t, a, o) for (t, lt), a, o in zip(times, acts, ood)]
 
-    def _tta(self, acc: TopicAccumulators, imgs: np.ndarray, states, acts: np.ndarray, stamps: list) -> None:
-        """The policy asked again on the perturbed copies of the batch; their tcp shifts and misses accumulated."""
-        from s2r.gap.metrics import TTA_VIEWS, tta_frame_stats, tta_views
+    def _tta(self, imgs: np.ndarray, states, stamps: list) -> np.ndarray:
+        """The policy's actions on the batch's perturbed copies, [frames, views, action] (views in TTA_VIEWS order),
+        from one forward pass over all of them."""
+        from s2r.gap.metrics import TTA_VIEWS, tta_views
 
-        views = {}
+        views = tta_views(imgs, stamps)
+        x = torch.from_numpy(np.concatenate([views[v] for v in TTA_VIEWS]))
         with torch.no_grad(), torch.jit.optimized_execution(False):
-            for name, x in tta_views(imgs, stamps).items():
-                views[name] = self.p.module.features_and_action(torch.from_numpy(x), states)[1].numpy()
-        shift, miss = tta_frame_stats(acts, views)
-        acc.tta_shift.append(shift)
-        acc.tta_miss.append(miss)
-        acc.tta_actions.append(np.stack([views[v] for v in TTA_VIEWS], 1))
+            a = self.p.module.features_and_action(x, states.repeat(len(TTA_VIEWS), 1))[1].numpy()
+        return a.reshape(len(TTA_VIEWS), len(imgs), -1).transpose(1, 0, 2)
 
     # ------------------------------------------------------------------ per file
     def _image_topics(self, path: Path, sc) -> dict:
@@ -354,10 +349,10 @@ class Replayer:
         gap["actions"] = action_gap(A / self.scale, self.ref["action_sample"], names)
         gap["ood"] = dict(mean=float(ood.mean()), max=float(ood.max()), fraction_over_1=float((ood > 1).mean()))
         gap["open_loop_error"] = self._open_loop(acc, A, logged, joint_state_msgs, names)
-        if acc.tta_shift:
-            from s2r.gap.metrics import tta_summary
+        if acc.tta_actions:
+            from s2r.gap.metrics import tta_frame_stats, tta_summary
 
-            gap["tta"] = tta_summary(np.concatenate(acc.tta_shift), np.concatenate(acc.tta_miss))
+            gap["tta"] = tta_summary(*tta_frame_stats(A, np.concatenate(acc.tta_actions)))
         rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap))
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)

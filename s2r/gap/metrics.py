@@ -179,9 +179,9 @@ def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
 def _robust_pad_fractions(policy, views, logged, tcp_quat, late, tolerance_m) -> dict:
     keys = ("tta_pad_miss_fraction", "late_tta_pad_miss_fraction", "early_tta_pad_miss_fraction",
             "late_tta_graded_pad_miss", "early_tta_graded_pad_miss")
-    if views is None or tcp_quat is None or not np.isfinite(np.asarray(tcp_quat, np.float64)).all(1).any():
+    known = None if views is None or tcp_quat is None else np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
+    if known is None or not known.any():
         return dict.fromkeys(keys)
-    known = np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
     quat, ref, late = np.asarray(tcp_quat)[known], logged[known], late[known]
     worst, flip = np.zeros(int(known.sum())), np.zeros(int(known.sum()), bool)
     for a in [policy[known], *np.moveaxis(np.asarray(views)[known], 1, 0)]:
@@ -299,13 +299,13 @@ def tta_views(images: np.ndarray, stamps) -> dict:
                 dim=np.clip(np.round(x * TTA_DIM), 0, 255).astype(np.uint8))
 
 
-def tta_frame_stats(base: np.ndarray, views: dict, tolerance_m: float = MISS_TOLERANCE_M) -> tuple:
-    """Per frame and view (columns in TTA_VIEWS order): how far the tcp target of the action on the perturbed frame
-    lies from the one on the frame itself (m), and whether that *misses* it (moved by more than ``tolerance_m``, or
-    the gripper decision flipped). Actions in physical units with the contract's layout (ee.dx, ee.dy, ee.dz first,
-    the gripper last)."""
-    shift = np.stack([np.linalg.norm(views[v][:, :3] - base[:, :3], axis=1) for v in TTA_VIEWS], 1)
-    flip = np.stack([np.sign(views[v][:, -1]) != np.sign(base[:, -1]) for v in TTA_VIEWS], 1)
+def tta_frame_stats(base: np.ndarray, views: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> tuple:
+    """Per frame and view (``views`` [frames, views, action], views in TTA_VIEWS order): how far the tcp target of
+    the action on the perturbed frame lies from the one on the frame itself (m), and whether that *misses* it (moved
+    by more than ``tolerance_m``, or the gripper decision flipped). Actions in physical units with the contract's
+    layout (ee.dx, ee.dy, ee.dz first, the gripper last)."""
+    shift = np.linalg.norm(views[:, :, :3] - base[:, None, :3], axis=2)
+    flip = np.sign(views[:, :, -1]) != np.sign(base[:, None, -1])
     return shift, (shift > tolerance_m) | flip
 
 
