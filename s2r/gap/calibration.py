@@ -72,9 +72,9 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
            *(f"weighted_tta_graded_pad_miss_{w}" for w in EARLY_WEIGHTS))
 """the candidates; the last of them: the test-time augmentation's own share of moved decisions (label-free), and the
 weighted pad misses counted robustly: a frame misses where the policy's action on it or on a perturbed copy misses
-(s2r.gap.metrics.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed loop's next look
-corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two the wrong way
-round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads' tolerance, a
+(s2r.gap.metrics.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed
+loop's next look corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two
+the wrong way round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads' tolerance, a
 whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere"""
 
 
