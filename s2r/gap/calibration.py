@@ -74,8 +74,8 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
 weighted pad misses counted robustly: a frame misses where the policy's action on it or on a perturbed copy misses
 (s2r.gap.metrics.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed
 loop's next look corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two
-the wrong way round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads' tolerance, a
-whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere"""
+the wrong way round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads'
+tolerance, a whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere"""
 
 
 def gap_values(gap: dict) -> dict:
