@@ -348,11 +348,12 @@ class Replayer:
         gap["color"] = acc.color.gap_to(self.ref)
         gap["actions"] = action_gap(A / self.scale, self.ref["action_sample"], names)
         gap["ood"] = dict(mean=float(ood.mean()), max=float(ood.max()), fraction_over_1=float((ood > 1).mean()))
-        gap["open_loop_error"] = self._open_loop(acc, A, logged, joint_state_msgs, names)
-        if acc.tta_actions:
+        V = np.concatenate(acc.tta_actions) if acc.tta_actions else None  # [frames, views, action], as A
+        gap["open_loop_error"] = self._open_loop(acc, A, V, logged, joint_state_msgs, names)
+        if V is not None:
             from s2r.gap.metrics import tta_frame_stats, tta_summary
 
-            gap["tta"] = tta_summary(*tta_frame_stats(A, np.concatenate(acc.tta_actions)))
+            gap["tta"] = tta_summary(*tta_frame_stats(A, V))
         rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap))
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
@@ -370,7 +371,8 @@ class Replayer:
                     max_lag_ms=float(synced.max()) / 1e6,
                     note="arm joints by name (contract.JOINT_ALIASES), tcp pose by contract.tcp_pose")
 
-    def _open_loop(self, acc: TopicAccumulators, A: np.ndarray, logged: dict, joint_state_msgs: int, names) -> dict:
+    def _open_loop(self, acc: TopicAccumulators, A: np.ndarray, V, logged: dict, joint_state_msgs: int,
+                   names) -> dict:
         if not logged:
             note = (f"{joint_state_msgs} JointState messages but no logged action topic; open-loop action error "
                     "needs the commanded actions") if joint_state_msgs else "no logged action topic"
@@ -386,8 +388,7 @@ class Replayer:
 
         L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
         quat = np.asarray(acc.tcp_quat[-len(A):], np.float64)[near]
-        views = np.concatenate(acc.tta_actions)[-len(A):][near] if acc.tta_actions else None
-        ole = open_loop_agreement(A[near], L, self.scale, tcp_quat=quat, views=views)
+        ole = open_loop_agreement(A[near], L, self.scale, tcp_quat=quat, views=None if V is None else V[near])
         return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "

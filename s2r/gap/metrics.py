@@ -145,8 +145,7 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     slide = slide_frames(logged[:, -1])
     late = slide | (logged[:, -1] < 0)
     rel = (pos > tolerance_m + REL_TOLERANCE * np.linalg.norm(logged[:, :3], axis=1)) | grip
-    pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m)
-    pad.update(_robust_pad_fractions(policy, views, logged, tcp_quat, late, tolerance_m))
+    pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m, views)
     return dict(**pad, per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
                 rel_miss_fraction=float(rel.mean()), late_miss_fraction=_mean_over(miss, late),
@@ -159,40 +158,36 @@ def _mean_over(x: np.ndarray, frames: np.ndarray) -> Optional[float]:
     return float(x[frames].mean()) if frames.any() else None
 
 
-def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m) -> dict:
-    none = dict(pad_miss_fraction=None, late_pad_miss_fraction=None, early_pad_miss_fraction=None,
-                pad_excess=None, late_pad_excess=None, early_pad_excess=None)
-    if tcp_quat is None:
-        return none
-    known = np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
-    if not known.any():
-        return none
-    ratio = pad_error_ratio(policy[known, :3] - logged[known, :3], np.asarray(tcp_quat)[known], tolerance_m)
-    miss, late = (ratio > 1) | grip[known], late[known]
-    # how far beyond the pads' tolerance, in doublings of it; a wrong open/close decision counts as one
-    excess = np.log2(np.maximum(ratio, 1.0)) + grip[known]
-    return dict(pad_miss_fraction=float(miss.mean()), late_pad_miss_fraction=_mean_over(miss, late),
-                early_pad_miss_fraction=_mean_over(miss, ~late), pad_excess=float(excess.mean()),
-                late_pad_excess=_mean_over(excess, late), early_pad_excess=_mean_over(excess, ~late))
+PAD_KEYS = ("pad_miss_fraction", "late_pad_miss_fraction", "early_pad_miss_fraction", "pad_excess", "late_pad_excess",
+            "early_pad_excess")
+TTA_PAD_KEYS = ("tta_pad_miss_fraction", "late_tta_pad_miss_fraction", "early_tta_pad_miss_fraction",
+                "late_tta_graded_pad_miss", "early_tta_graded_pad_miss")
 
 
-def _robust_pad_fractions(policy, views, logged, tcp_quat, late, tolerance_m) -> dict:
-    keys = ("tta_pad_miss_fraction", "late_tta_pad_miss_fraction", "early_tta_pad_miss_fraction",
-            "late_tta_graded_pad_miss", "early_tta_graded_pad_miss")
-    known = None if views is None or tcp_quat is None else np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
+def _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m, views=None) -> dict:
+    """The pad misses and excess on the frames whose tcp orientation is known, and (with ``views``) the robust ones."""
+    known = None if tcp_quat is None else np.isfinite(np.asarray(tcp_quat, np.float64)).all(1)
     if known is None or not known.any():
-        return dict.fromkeys(keys)
-    quat, ref, late = np.asarray(tcp_quat)[known], logged[known], late[known]
-    worst, flip = np.zeros(int(known.sum())), np.zeros(int(known.sum()), bool)
-    for a in [policy[known], *np.moveaxis(np.asarray(views)[known], 1, 0)]:
+        return dict.fromkeys(PAD_KEYS + TTA_PAD_KEYS)
+    quat, ref, late, grip = np.asarray(tcp_quat)[known], logged[known], late[known], grip[known]
+    ratio = pad_error_ratio(policy[known, :3] - ref[:, :3], quat, tolerance_m)
+    miss = (ratio > 1) | grip
+    # how far beyond the pads' tolerance, in doublings of it; a wrong open/close decision counts as one
+    excess = np.log2(np.maximum(ratio, 1.0)) + grip
+    out = dict(zip(PAD_KEYS, (float(miss.mean()), _mean_over(miss, late), _mean_over(miss, ~late),
+                              float(excess.mean()), _mean_over(excess, late), _mean_over(excess, ~late))))
+    if views is None:
+        return {**out, **dict.fromkeys(TTA_PAD_KEYS)}
+    worst, flip = ratio, grip
+    for a in np.moveaxis(np.asarray(views)[known], 1, 0):  # the worst of the frame and its perturbed copies
         worst = np.maximum(worst, pad_error_ratio(a[:, :3] - ref[:, :3], quat, tolerance_m))
-        flip |= np.sign(a[:, -1]) != np.sign(ref[:, -1])
+        flip = flip | (np.sign(a[:, -1]) != np.sign(ref[:, -1]))
     miss = (worst > 1) | flip
     # half a miss beyond the pads' tolerance, a whole one beyond twice it: a policy that misses on nearly every frame
     # (a robust miss saturates there) still has looks it misses by less
     graded = np.where(flip | (worst > 2), 1.0, np.where(worst > 1, 0.5, 0.0))
-    return dict(zip(keys, (float(miss.mean()), _mean_over(miss, late), _mean_over(miss, ~late),
-                           _mean_over(graded, late), _mean_over(graded, ~late))))
+    return {**out, **dict(zip(TTA_PAD_KEYS, (float(miss.mean()), _mean_over(miss, late), _mean_over(miss, ~late),
+                                             _mean_over(graded, late), _mean_over(graded, ~late))))}
 
 
 def pad_misses(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: float = MISS_TOLERANCE_M) -> np.ndarray:
