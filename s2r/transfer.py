@@ -234,6 +234,10 @@ def _table(pairs: list[dict], result: dict) -> str:
     return "\n".join(lines + verdict_lines(result)[:1])
 
 
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.0%}"
+
+
 def verdict_lines(result: dict) -> list[str]:
     """transfer.json's verdict as the benchmark prints it: the headline's figures, then one line per metric."""
     from s2r.gap.calibration import RANKS_RHO
@@ -242,11 +246,13 @@ def verdict_lines(result: dict) -> list[str]:
     lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
              f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
              f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "
-             f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made)"]
+             f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made; a "
+             f"perfect score would reach {h.get('lodo_within_10_ceiling')} at these episode counts)"]
     for pol, c in result.get("rank_ceilings", {}).items():
         lines.append(f"  rank ceiling {pol}: success sd {c['success_sd']:.3f} beside binomial noise {c['noise_sd']:.3f}"
                      f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "
-                     f"re-measurement, >= {-RANKS_RHO} in {c['reaches']:.0%}")
+                     f"re-measurement, >= {-RANKS_RHO} in {c['reaches']:.0%}; within 10 points held out "
+                     f"{_pct(c.get('within_10'))}")
     for m, s in result["metrics"].items():
         lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "
                      f"within (worst) {s['spearman_within_max']}")

@@ -66,7 +66,8 @@ def held_out_lines(h: dict) -> list[str]:
         lines.append(f"  {pol}: success {r['success_range']}, Spearman rho {r['spearman']}, the others' pooled line "
                      f"within 10 points on {r['pooled_within_10']} of {r['pairs']} ({r['pooled_refused']} refused); a "
                      f"perfect score would rank it at rho >= {-RANKS_RHO} in {r['rank_ceiling']['reaches']:.0%} of "
-                     "re-measurements")
+                     f"re-measurements and place {r['rank_ceiling']['within_10']:.0%} of its pairs within 10 points "
+                     "held out")
     return lines
 
 

@@ -176,6 +176,23 @@ def test_the_rank_ceiling_is_what_the_binomial_noise_of_the_successes_leaves_to_
     assert rank_ceiling([0.5, 0.6], [100, 100])["median_rho"] is None  # two domains: nothing to rank
 
 
+def test_the_held_out_ceiling_is_the_loop_a_perfect_score_would_run_by_hand():
+    """lodo_hit_share: each domain predicted from the least-squares line through the others; rank_ceiling's
+    within_10: that loop for the true rates as the score, against binomial re-measurements."""
+    from s2r.gap.validation import lodo_hit_share, rank_ceiling
+
+    assert lodo_hit_share([0, 1, 2, 3], [[0.1, 0.3, 0.5, 0.7]]) == 1.0  # on one line: every domain predicted exactly
+    # the last domain off the line by 0.2: held out, the others' line says 0.7 (miss); held out, the first is
+    # predicted -0.03 -> 0 (hit, 0.10 off), the second 0.329 (hit), the third 0.614 (miss, 0.114 off)
+    assert lodo_hit_share([0, 1, 2, 3], [[0.1, 0.3, 0.5, 0.9]]) == 0.5
+    # twelve domains at one true rate of 0.5, 100 episodes: the held-out rate minus the others' mean has sd
+    # 0.05 * sqrt(1 + 1/11) = 0.0522, within 0.10 with probability P(|Z| <= 1.915) = 0.945
+    assert 0.92 < rank_ceiling([0.5] * 12, [100] * 12)["within_10"] < 0.97
+    assert rank_ceiling([0.0] * 12, [100] * 12)["within_10"] == 1.0  # nothing to miss where every episode fails
+    # a perfect score on rates far apart, at 10,000 episodes: the line through the others is the truth
+    assert rank_ceiling([0.1, 0.3, 0.5, 0.7, 0.9], [10000] * 5)["within_10"] > 0.99
+
+
 def test_test_time_augmentation_views_and_misses_by_hand():
     """tta_views: a dimmed copy (x0.8, rounded) and a noisy one seeded by each frame's stamp, so a frame gets the
     same noise in any batch; tta_frame_stats: a view misses where its tcp target moves by more than 1 cm or its

@@ -155,6 +155,10 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
     assert res["headline"]["mmrv"] == 0.0 and res["headline"]["lodo_within_10"] == pytest.approx(11 / 12)
     assert res["headline"]["lodo_refused"] == 1 and res["headline"]["lodo_within_10_of_predicted"] == 1.0
     assert set(res["calibrations"]) == {"weak", "strong"}
+    # beside the hits, what a perfect score would reach in the same loop at 100 episodes a pair: the two policies'
+    # ceilings, weighted by their pairs (6 each)
+    ceilings = [res["rank_ceilings"][p]["within_10"] for p in ("weak", "strong")]
+    assert res["headline"]["lodo_within_10_ceiling"] == pytest.approx(np.mean(ceilings)) and min(ceilings) > 0.85
 
 
 def test_a_prediction_says_whether_its_line_was_shown_to_rank_that_policys_looks():

@@ -354,8 +354,14 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None) -> tuple[
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
     # lodo_within_10; how many there were, and how the predictions that were made fared, beside it
+    # what a perfect score would reach in the same loop at these episode counts (policy_ceiling's within_10, pair
+    # by pair): below it by more than noise, the score's errors, not the binomial noise, are what misses
+    sized = [(c["within_10"], sum(p["policy"] == pol for p in pairs)) for pol, c in ceilings.items()
+             if c.get("within_10") is not None]
     figures = dict(metric=headline, **scores[headline], lodo_picks=lodo["picks"],
                    lodo_within_10=float(np.mean(hits)) if hits else None,
+                   lodo_within_10_ceiling=float(np.average([w for w, _ in sized], weights=[k for _, k in sized]))
+                   if sized else None,
                    lodo_refused=int(len(hits) - len(made)),
                    lodo_within_10_of_predicted=float(np.mean(made)) if made else None)
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)

@@ -58,19 +58,42 @@ def rank_ceiling(success, episodes, bar: float = 0.8, draws: int = 1000) -> dict
     score (the true rates themselves) is then ranked against ``draws`` binomial re-measurements: ``median_rho``,
     the Spearman rho it reaches in the median draw, and ``reaches``, the share of draws where its rho is at least
     ``bar``. A ceiling under the bar says that more episodes per domain, not another score, is what that policy's
-    ranking needs. Seeded: the same table gives the same ceiling."""
+    ranking needs. ``within_10``: the same for the leave-one-domain-out predictions (lodo_hit_share): the share of
+    held-out rates the perfect score's line, fitted on the other re-measured domains, predicts within 10 points.
+    Seeded: the same table gives the same ceiling."""
     s, n = np.asarray(success, np.float64), np.asarray(episodes, np.float64)
     var = s.var(ddof=1) if len(s) > 1 else 0.0
     noise = float(np.mean(s * (1 - s) / np.maximum(n - 1, 1)))
     if len(s) < 3 or var <= 0:
-        return dict(reliability=0.0, median_rho=None, reaches=0.0, noise_sd=noise ** 0.5, success_sd=float(var) ** 0.5)
+        flat = np.random.default_rng(0).binomial(n.astype(int), s, size=(draws, len(s))) / n if len(s) >= 2 else None
+        return dict(reliability=0.0, median_rho=None, reaches=0.0, noise_sd=noise ** 0.5, success_sd=float(var) ** 0.5,
+                    within_10=None if flat is None else lodo_hit_share(s, flat))
     rel = max(0.0, 1.0 - noise / var)
     true = np.clip(s.mean() + rel ** 0.5 * (s - s.mean()), 0, 1)
     rng = np.random.default_rng(0)
-    rhos = np.array([spearman(true, rng.binomial(n.astype(int), true) / n) for _ in range(draws)])
+    again = rng.binomial(n.astype(int), true, size=(draws, len(s))) / n
+    rhos = np.array([spearman(true, a) for a in again])
     rhos = np.where(np.isfinite(rhos), rhos, 0.0)  # a draw with every rate equal ranks nothing
     return dict(reliability=float(rel), median_rho=float(np.median(rhos)), reaches=float(np.mean(rhos >= bar)),
-                noise_sd=noise ** 0.5, success_sd=float(var ** 0.5))
+                noise_sd=noise ** 0.5, success_sd=float(var ** 0.5), within_10=lodo_hit_share(true, again))
 
 
-__all__ = ["mmrv", "pearson", "rank_ceiling", "ranks", "spearman"]
+def lodo_hit_share(score, measured, tolerance: float = 0.10) -> float:
+    """The share of held-out predictions within ``tolerance`` when each domain's rate is predicted from a line
+    fitted on the other domains (success ~ a + b * score, least squares, clipped to [0, 1]: the verdict's
+    leave-one-domain-out), ``measured`` [draws, domains] re-measured rates, ``score`` [domains] one value per domain.
+    Given the true rates as the score, it is how close any score can come at these episode counts: both the
+    held-out rate and the rates the line is fitted on carry their binomial noise. A score with no spread over the
+    other domains predicts their mean."""
+    x, y = np.asarray(score, np.float64), np.atleast_2d(np.asarray(measured, np.float64))
+    hits = []
+    for i in range(len(x)):
+        xo, yo = np.delete(x, i), np.delete(y, i, axis=1)
+        sxx = ((xo - xo.mean()) ** 2).sum()
+        slope = ((xo - xo.mean()) * (yo - yo.mean(1, keepdims=True))).sum(1) / sxx if sxx > 0 else 0.0
+        pred = np.clip(yo.mean(1) + slope * (x[i] - xo.mean()), 0, 1)
+        hits.append(np.abs(pred - y[:, i]) <= tolerance + 1e-9)
+    return float(np.mean(hits))
+
+
+__all__ = ["lodo_hit_share", "mmrv", "pearson", "rank_ceiling", "ranks", "spearman"]
