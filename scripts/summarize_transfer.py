@@ -2,6 +2,12 @@
 the scatter, and results/transfer_<tag>.json. For a benchmark stopped before its last pairs (it resumes later).
 
     python scripts/summarize_transfer.py --out runs/transfer --tag 2026-12-16
+    python scripts/summarize_transfer.py --out runs/t16 --with-table results/transfer_2026-12-21_t15_heldout.json \
+        --held-out-policies NEW1 NEW2 --tag 2026-12-21_t16_all   # a committed table's pairs joined, new ones held out
+
+``--with-table`` joins a committed table's pairs (those of a (policy, domain) OUT has not measured itself): a table
+made on another machine whose gap logs were the same (the same domains and log seeds) grows by the new policies
+without rerunning the old ones, whose bundles may be gone.
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from s2r.gap.calibration import summarize  # noqa: E402
+from s2r.gap.calibration import held_out_policies, summarize  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.transfer import plot_pairs, verdict_lines  # noqa: E402
 from provenance import git_commit  # noqa: E402
@@ -26,19 +32,30 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d"))
     ap.add_argument("--png", type=Path, help="also copy the scatter here")
+    ap.add_argument("--with-table", type=Path, nargs="*", default=[], metavar="RESULTS_JSON")
+    ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
     args = ap.parse_args()
     pairs = [json.loads(f.read_text()) for f in sorted((args.out / "pairs").glob("*.json"))]
+    for table in args.with_table:
+        have = {(p["policy"], p["domain"]) for p in pairs}
+        pairs += [p for p in json.loads(table.read_text())["pairs"] if (p["policy"], p["domain"]) not in have]
     res = summarize(pairs)
     plot_pairs(pairs, res, args.out / "transfer.png")
     if args.png:
         plot_pairs(pairs, res, args.png)
     commit = git_commit()
+    held = held_out_policies(pairs, args.held_out_policies) if args.held_out_policies else None
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", dict(
-        summarized_by="scripts/summarize_transfer.py", commit=commit, date=time.strftime("%Y-%m-%d"),
-        pairs_finished=len(pairs), headline=res["headline"], metrics=res["metrics"],
+        summarized_by="scripts/summarize_transfer.py " + " ".join(sys.argv[1:]), commit=commit,
+        date=time.strftime("%Y-%m-%d"), with_tables=[str(t) for t in args.with_table], held_out_policies=held,
+        rank_ceilings=res["rank_ceilings"], pairs_finished=len(pairs), headline=res["headline"], metrics=res["metrics"],
         lodo_predictions=res["lodo_predictions"],
         pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")} for p in pairs]))
     print("\n".join(verdict_lines(res)))
+    if held:
+        from bench_transfer import held_out_lines
+
+        print("\n" + "\n".join(held_out_lines(held)))
 
 
 if __name__ == "__main__":
