@@ -17,6 +17,7 @@ import numpy as np
 
 from s2r import contract
 from s2r.config import EnvConfig, EnvFlags
+from s2r.io import atomic_write
 from s2r.progress import tqdm
 
 IMAGE_TOPIC = "/hand_camera/color/image_raw/compressed"
@@ -46,10 +47,8 @@ class RecordConfig:
 
 def run(cfg: RecordConfig) -> dict:
     import torch
-    from mcap_ros2.writer import Writer
 
     from s2r.deploy import BundleError, load_policy
-    from s2r.deploy.ros2msgs import SCHEMAS
     from s2r.envs import make_env
     from s2r.errors import UserError
     from s2r.randomizers import ProfileError
@@ -68,13 +67,23 @@ def run(cfg: RecordConfig) -> dict:
         env = make_env(replace(cfg.env, obs_mode="rgb", image_size=cfg.log_size))
     except ProfileError as e:
         raise UserError(str(e)) from None
+    out, written = Path(cfg.out), {}
+    # a temporary file of its own (mkstemp), renamed over OUT when whole: two `s2r transfer` runs sharing a folder
+    # may record one domain's log at once, and each then writes the same bytes instead of both into one file
+    atomic_write(out, lambda tmp: written.update(frames=_write_episodes(tmp, env, DiceExpert(env), policy, cfg)))
+    env.close()
+    return dict(out=str(out), episodes=cfg.episodes, frames=written["frames"], bytes=out.stat().st_size)
+
+
+def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
+    """The episodes, expert- or policy-driven, as one MCAP at ``tmp``; returns the frames written."""
+    from mcap_ros2.writer import Writer
+
+    from s2r.deploy.ros2msgs import SCHEMAS
+
     u = env.unwrapped
-    expert = DiceExpert(env)
     scale = contract.action_scale(cfg.env.control_mode, np.float64)
     rc = u.hand_camera.camera._render_cameras[0]
-    out = Path(cfg.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name("." + out.name + ".tmp")
     frames = 0
     t_ns = 1_700_000_000 * 1_000_000_000  # a fixed epoch: the same seed writes the same bytes
     period_ns = int(1e9 / u.control_freq)
@@ -107,9 +116,7 @@ def run(cfg: RecordConfig) -> dict:
                     break
             t_ns += 10 * period_ns  # a gap between episodes
         w.finish()
-    tmp.replace(out)
-    env.close()
-    return dict(out=str(out), episodes=cfg.episodes, frames=frames, bytes=out.stat().st_size)
+    return frames
 
 
 def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig) -> tuple[bytes, np.ndarray]:
