@@ -10,6 +10,7 @@ import pytest
 
 import mcap_factory as mf
 from conftest import ROOT, run_cli
+from s2r.record import IMAGE_TOPIC as IMAGE
 from s2r.deploy.decode import decode
 from s2r.deploy.reader import iter_messages, scan
 
@@ -202,6 +203,21 @@ def test_corrupt_frames_are_counted_and_skipped(bundle, tmp_path):
     topics = {t["topic"]: t for t in json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]}
     for t in topics.values():
         assert t["frames"] == 4 and t["failed_frames"] == 2, t
+
+
+def test_two_recorders_of_one_log_at_once_leave_it_whole(tmp_path):
+    """Two `s2r transfer` runs sharing a folder may record one domain's gap log at the same time: each writes its
+    own temporary file, so the log is one recorder's bytes, whole, and no temporary file is left behind."""
+    log = tmp_path / "logs" / "d_64px.mcap"
+    cmd = [sys.executable, "-m", "s2r", "record", "--out", str(log), "--episodes", "2", "--seed", "3",
+           "--log-size", "64"]
+    procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[1][-1000:] for o in outs]
+    frames = [json.loads(o[0].strip().splitlines()[-1])["frames"] for o in outs]
+    assert frames[0] == frames[1] and sum(m.topic == IMAGE for m in iter_messages(log, topics={IMAGE})) == frames[0]
+    assert [f.name for f in log.parent.iterdir()] == [log.name]
 
 
 def test_sim_log_scores_a_smaller_gap_than_real_photos(bundle, tmp_path, shared_mcap):
