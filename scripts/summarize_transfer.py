@@ -36,6 +36,7 @@ def main() -> None:
     ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
     args = ap.parse_args()
     pairs = [json.loads(f.read_text()) for f in sorted((args.out / "pairs").glob("*.json"))]
+    own = len(pairs)
     for table in args.with_table:
         have = {(p["policy"], p["domain"]) for p in pairs}
         pairs += [p for p in json.loads(table.read_text())["pairs"] if (p["policy"], p["domain"]) not in have]
@@ -49,8 +50,9 @@ def main() -> None:
         summarized_by="scripts/summarize_transfer.py " + " ".join(sys.argv[1:]), commit=commit,
         date=time.strftime("%Y-%m-%d"), with_tables=[str(t) for t in args.with_table], held_out_policies=held,
         rank_ceilings=res["rank_ceilings"], pairs_finished=len(pairs), headline=res["headline"], metrics=res["metrics"],
-        lodo_predictions=res["lodo_predictions"],
-        pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")} for p in pairs]))
+        lodo_predictions=res["lodo_predictions"], joined_pairs=len(pairs) - own,
+        # the joined tables' pairs are in their own files: only OUT's are written again
+        pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")} for p in pairs[:own]]))
     print("\n".join(verdict_lines(res)))
     if held:
         from bench_transfer import held_out_lines
