@@ -10,9 +10,9 @@ import pytest
 
 import mcap_factory as mf
 from conftest import ROOT, run_cli
-from s2r.record import IMAGE_TOPIC as IMAGE
 from s2r.deploy.decode import decode
 from s2r.deploy.reader import iter_messages, scan
+from s2r.record import IMAGE_TOPIC as IMAGE
 
 RAW = ["rgb8", "bgr8", "rgba8", "bgra8", "mono8", "mono16", "16UC1", "32FC1", "bayer_rggb8", "bayer_bggr8",
        "bayer_gbrg8", "bayer_grbg8", "yuv422", "yuv422_yuy2"]

@@ -80,11 +80,11 @@ def rank_ceiling(success, episodes, bar: float = 0.8, draws: int = 1000) -> dict
 
 def lodo_hit_share(score, measured, tolerance: float = 0.10) -> float:
     """The share of held-out predictions within ``tolerance`` when each domain's rate is predicted from a line
-    fitted on the other domains (success ~ a + b * score, least squares, clipped to [0, 1]: the verdict's
-    leave-one-domain-out), ``measured`` [draws, domains] re-measured rates, ``score`` [domains] one value per domain.
-    Given the true rates as the score, it is how close any score can come at these episode counts: both the
-    held-out rate and the rates the line is fitted on carry their binomial noise. A score with no spread over the
-    other domains predicts their mean."""
+    fitted on the other domains (success ~ a + b * score, least squares, clipped to [0, 1]: the verdict's line per
+    bundle, without its refusal beyond the calibrated range, so an upper bound of its loop), ``measured`` [draws,
+    domains] re-measured rates, ``score`` [domains] one value per domain. Given the true rates as the score, it is
+    how close any score can come at these episode counts: both the held-out rate and the rates the line is fitted on
+    carry their binomial noise. A score with no spread over the other domains predicts their mean."""
     x, y = np.asarray(score, np.float64), np.atleast_2d(np.asarray(measured, np.float64))
     hits = []
     for i in range(len(x)):
