@@ -234,8 +234,8 @@ def _table(pairs: list[dict], result: dict) -> str:
     return "\n".join(lines + verdict_lines(result)[:1])
 
 
-def _pct(x: float | None) -> str:
-    return "n/a" if x is None else f"{x:.0%}"
+def _fmt(x: float | None, spec: str) -> str:
+    return "n/a" if x is None else format(x, spec)
 
 
 def verdict_lines(result: dict) -> list[str]:
@@ -252,7 +252,7 @@ def verdict_lines(result: dict) -> list[str]:
         lines.append(f"  rank ceiling {pol}: success sd {c['success_sd']:.3f} beside binomial noise {c['noise_sd']:.3f}"
                      f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "
                      f"re-measurement, >= {-RANKS_RHO} in {c['reaches']:.0%}; within 10 points held out "
-                     f"{_pct(c.get('within_10'))}")
+                     f"{_fmt(c.get('within_10'), '.0%')}")
     for m, s in result["metrics"].items():
         lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "
                      f"within (worst) {s['spearman_within_max']}")
@@ -284,8 +284,7 @@ def plot_pairs(pairs: list[dict], result: dict, path: Path) -> None:
     ax.set_xlabel(f"{m} (gap of the domain's log, through s2r replay)")
     ax.set_ylabel("closed-loop success in the domain")
     ax.set_ylim(-0.03, 1.03)
-    fmt = lambda v, f: "n/a" if v is None else format(v, f)  # noqa: E731
-    ax.set_title(f"gap vs success: Pearson r {fmt(h.get('pearson'), '.2f')}, MMRV {fmt(h.get('mmrv'), '.3f')}",
+    ax.set_title(f"gap vs success: Pearson r {_fmt(h.get('pearson'), '.2f')}, MMRV {_fmt(h.get('mmrv'), '.3f')}",
                  fontsize=10)
     ax.legend(fontsize=6, loc="best", ncol=2)
     savefig(fig, path)

@@ -64,18 +64,17 @@ def rank_ceiling(success, episodes, bar: float = 0.8, draws: int = 1000) -> dict
     s, n = np.asarray(success, np.float64), np.asarray(episodes, np.float64)
     var = s.var(ddof=1) if len(s) > 1 else 0.0
     noise = float(np.mean(s * (1 - s) / np.maximum(n - 1, 1)))
-    if len(s) < 3 or var <= 0:
-        flat = np.random.default_rng(0).binomial(n.astype(int), s, size=(draws, len(s))) / n if len(s) >= 2 else None
-        return dict(reliability=0.0, median_rho=None, reaches=0.0, noise_sd=noise ** 0.5, success_sd=float(var) ** 0.5,
-                    within_10=None if flat is None else lodo_hit_share(s, flat))
-    rel = max(0.0, 1.0 - noise / var)
-    true = np.clip(s.mean() + rel ** 0.5 * (s - s.mean()), 0, 1)
-    rng = np.random.default_rng(0)
-    again = rng.binomial(n.astype(int), true, size=(draws, len(s))) / n
+    flat = len(s) < 3 or var <= 0  # too few domains, or one rate everywhere: no order; the measured rates stand
+    rel = 0.0 if flat else max(0.0, 1.0 - noise / var)
+    true = s if flat else np.clip(s.mean() + rel ** 0.5 * (s - s.mean()), 0, 1)
+    again = np.random.default_rng(0).binomial(n.astype(int), true, size=(draws, len(s))) / n
+    out = dict(reliability=float(rel), noise_sd=noise ** 0.5, success_sd=float(var) ** 0.5,
+               within_10=lodo_hit_share(true, again) if len(s) >= 2 else None)
+    if flat:
+        return dict(out, median_rho=None, reaches=0.0)
     rhos = np.array([spearman(true, a) for a in again])
     rhos = np.where(np.isfinite(rhos), rhos, 0.0)  # a draw with every rate equal ranks nothing
-    return dict(reliability=float(rel), median_rho=float(np.median(rhos)), reaches=float(np.mean(rhos >= bar)),
-                noise_sd=noise ** 0.5, success_sd=float(var ** 0.5), within_10=lodo_hit_share(true, again))
+    return dict(out, median_rho=float(np.median(rhos)), reaches=float(np.mean(rhos >= bar)))
 
 
 def lodo_hit_share(score, measured, tolerance: float = 0.10) -> float:
