@@ -55,6 +55,10 @@ class TransferConfig:
     calibrate: bool = True
     """fit each bundle's success-from-gap calibration and write it beside the bundle (calibration.json), where
     `s2r replay` reads it to report predicted_success"""
+    headline: Optional[str] = None
+    """a headline metric fixed in advance (one of s2r.gap.calibration.METRICS, chosen on earlier tables): every
+    leave-one-domain-out fold calibrates it instead of choosing one, so the verdict tests that choice on new
+    policies or domains. Default: chosen fold by fold on this table"""
 
 
 def _names(policies: list[Path]) -> list[str]:
@@ -73,6 +77,7 @@ def _domain_name(domain: str) -> str:
 
 def _check(cfg: TransferConfig) -> None:
     from s2r.deploy.bundle import BundleError, check_bundle_files
+    from s2r.gap.calibration import check_headline
     from s2r.randomizers import ProfileError, load_profile
 
     if cfg.ray:
@@ -83,6 +88,10 @@ def _check(cfg: TransferConfig) -> None:
         raise UserError("give at least one --policies BUNDLE and one --domains DOMAIN")
     if cfg.episodes < 1 or cfg.log_episodes < 1:
         raise UserError("--episodes and --log-episodes must be at least 1")
+    try:
+        check_headline(cfg.headline)
+    except ValueError as e:
+        raise UserError(f"--headline: {e}") from None
     for p in cfg.policies:
         try:
             check_bundle_files(Path(p))
@@ -203,10 +212,10 @@ def run(cfg: TransferConfig) -> dict:
     for policy, pname, domain in bar:
         bar.set_postfix(policy=pname, domain=_domain_name(domain))
         pairs.append(run_pair(cfg, Path(policy), pname, domain, gap_log(cfg, domain, size), size))
-    result = summarize(pairs)
+    result = summarize(pairs, headline=cfg.headline)
     result.update(config=dict(episodes=cfg.episodes, seed=cfg.seed, log_episodes=cfg.log_episodes,
                               log_seed=cfg.log_seed, log_size=size, domains=list(cfg.domains),
-                              policies=[str(p) for p in cfg.policies]))
+                              policies=[str(p) for p in cfg.policies], headline=cfg.headline))
     write_json(out / "transfer.json", result)
     plot_pairs(pairs, result, out / "transfer.png")
     if cfg.calibrate:
@@ -243,7 +252,8 @@ def verdict_lines(result: dict) -> list[str]:
     from s2r.gap.calibration import RANKS_RHO
 
     h = result["headline"]
-    lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}: Pearson r {h['pearson']}, Spearman within "
+    fixed = " (fixed in advance)" if h.get("fixed_in_advance") else ""
+    lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}{fixed}: Pearson r {h['pearson']}, Spearman within "
              f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
              f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "
              f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made; a "

@@ -2,7 +2,8 @@
 
     python scripts/make_transfer_policies.py --recipe-run runs/learning/critic_recipe_s0   # the bundles, once
     python scripts/bench_transfer.py --bundles runs/transfer_policies/bundles/* [--episodes 100]
-    python scripts/bench_transfer.py --bundles ... --held-out-policies NEW1 NEW2   # the headline on policies it never saw
+    python scripts/bench_transfer.py --bundles ... --held-out-policies NEW1 NEW2  # the headline on new policies
+    python scripts/bench_transfer.py --bundles ... --headline METRIC   # a headline fixed on earlier tables, tested here
 
 Resumable pair by pair (s2r transfer keeps each finished pair in OUT/pairs/). At the end it prints the table and the
 headline metric's figures (pooled Pearson r, Spearman rho within each policy, MMRV, the leave-one-domain-out
@@ -40,9 +41,12 @@ def main() -> None:
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d"))
     # policies the headline is also scored on as if new: chosen and calibrated without them, then ranked on them
     ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
+    # a headline fixed in advance, on earlier tables (s2r transfer --headline): the table then tests that choice
+    ap.add_argument("--headline", metavar="METRIC")
     args = ap.parse_args()
     cmd = ["transfer", "--policies", *map(str, args.bundles), "--domains", *args.domains, "--out", str(args.out),
            "--episodes", str(args.episodes), "--log-episodes", str(args.log_episodes)]
+    cmd += ["--headline", args.headline] if args.headline else []
     t0 = time.time()
     subprocess.run([sys.executable, "-m", "s2r", *cmd], check=True, cwd=ROOT)
     res = json.loads((args.out / "transfer.json").read_text())
@@ -53,7 +57,7 @@ def main() -> None:
                    pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")}
                           for p in res["pairs"]])
     if args.held_out_policies:
-        summary["held_out_policies"] = held_out_policies(res["pairs"], args.held_out_policies)
+        summary["held_out_policies"] = held_out_policies(res["pairs"], args.held_out_policies, headline=args.headline)
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
     print("\n" + "\n".join(verdict_lines(res)))
     if args.held_out_policies:

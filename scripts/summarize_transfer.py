@@ -34,18 +34,19 @@ def main() -> None:
     ap.add_argument("--png", type=Path, help="also copy the scatter here")
     ap.add_argument("--with-table", type=Path, nargs="*", default=[], metavar="RESULTS_JSON")
     ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
+    ap.add_argument("--headline", metavar="METRIC", help="a headline fixed in advance (s2r transfer --headline)")
     args = ap.parse_args()
     pairs = [json.loads(f.read_text()) for f in sorted((args.out / "pairs").glob("*.json"))]
     own = len(pairs)
     for table in args.with_table:
         have = {(p["policy"], p["domain"]) for p in pairs}
         pairs += [p for p in json.loads(table.read_text())["pairs"] if (p["policy"], p["domain"]) not in have]
-    res = summarize(pairs)
+    res = summarize(pairs, headline=args.headline)
     plot_pairs(pairs, res, args.out / "transfer.png")
     if args.png:
         plot_pairs(pairs, res, args.png)
     commit = git_commit()
-    held = held_out_policies(pairs, args.held_out_policies) if args.held_out_policies else None
+    held = held_out_policies(pairs, args.held_out_policies, headline=args.headline) if args.held_out_policies else None
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", dict(
         summarized_by="scripts/summarize_transfer.py " + " ".join(sys.argv[1:]), commit=commit,
         date=time.strftime("%Y-%m-%d"), with_tables=[str(t) for t in args.with_table], held_out_policies=held,

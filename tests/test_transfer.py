@@ -273,7 +273,8 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
 
 def test_transfer_refuses_bad_input_in_one_line(bundle, tmp_path):
     for args, match in ((["--policies", str(tmp_path / "none"), "--domains", "grey_dice"], "not a folder"),
-                        (["--policies", str(bundle), "--domains", "nosuch_domain"], "nosuch_domain")):
+                        (["--policies", str(bundle), "--domains", "nosuch_domain"], "nosuch_domain"),
+                        (["--policies", str(bundle), "--domains", "grey_dice", "--headline", "nosuch"], "--headline")):
         r = run_cli("transfer", *args, "--out", str(tmp_path / "o"))
         lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
         assert r.returncode == 2 and len(lines) == 1 and match in lines[0], r.stderr
@@ -296,3 +297,32 @@ def test_the_loop_chooses_the_weight_of_the_early_misses_with_the_metric():
         pairs[0]["gap"]["late_miss_fraction"] + 0.5 * pairs[0]["gap"]["early_miss_fraction"])
     assert set(res["headline"]["lodo_picks"].values()) == {"weighted_miss_0.5"}
     assert res["headline"]["spearman_within"] == {"a": -1.0, "b": -1.0}
+
+
+def test_a_headline_fixed_in_advance_is_calibrated_in_every_fold_instead_of_chosen():
+    """A metric chosen on earlier tables, tested on this one: every fold fits it (the better "good" is not picked),
+    its figures are its own scores, and the verdict says it was fixed; a name that is no metric is refused."""
+    pairs = []
+    for pol, level in (("a", 0.9), ("b", 0.7)):
+        for d, g in enumerate(np.linspace(0.0, 1.0, 6)):
+            wobble = [0.05, -0.05, 0.0, 0.05, -0.05, 0.0][d]  # "rough" orders the domains a little less well
+            pairs.append(pair(pol, f"d{d}", level - 0.6 * g, good=g, rough=g + wobble))
+    chosen = summarize([dict(p, gap=dict(p["gap"])) for p in pairs], metrics=("good", "rough"))
+    fixed = summarize(pairs, metrics=("good", "rough"), headline="rough")
+    assert chosen["headline"]["metric"] == "good" and not chosen["headline"]["fixed_in_advance"]
+    assert fixed["headline"]["metric"] == "rough" and fixed["headline"]["fixed_in_advance"]
+    assert set(fixed["headline"]["lodo_picks"].values()) == {"rough"}
+    assert all(p["metric"] == "rough" for p in fixed["lodo_predictions"])
+    assert fixed["headline"]["pearson"] == fixed["metrics"]["rough"]["pearson"]
+    assert fixed["calibrations"]["a"]["metric"] == "rough"
+    with pytest.raises(ValueError, match="'nosuch' is not a gap metric"):
+        summarize(pairs, metrics=("good", "rough"), headline="nosuch")
+
+
+def test_the_turned_decisions_beside_the_late_pad_misses_are_derived_per_weight():
+    from s2r.gap.calibration import LATE_WEIGHTS, METRICS, add_derived
+
+    v = add_derived(dict(tta_miss_fraction=0.1, late_pad_miss_fraction=0.3))
+    assert all(f"tta_late_pad_{w}" in METRICS for w in LATE_WEIGHTS)
+    assert v["tta_late_pad_2.5"] == pytest.approx(0.1 + 2.5 * 0.3) and v["tta_late_pad_1.0"] == pytest.approx(0.4)
+    assert add_derived(dict(tta_miss_fraction=0.1))["tta_late_pad_2.5"] is None  # a log without joint states

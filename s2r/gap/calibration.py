@@ -62,6 +62,12 @@ the other domains (0: late misses alone; 1: every miss alike; docs/decisions.md,
 ``weighted_pad_miss_<w>`` the same of the pad misses (the error on the gripper's axes: s2r.gap.metrics.pad_misses),
 ``weighted_pad_excess_<w>`` of the pad excess (how far beyond the pads' tolerance: s2r.gap.metrics.pad_error_ratio)"""
 
+LATE_WEIGHTS = (1.0, 1.5, 2.0, 2.5, 3.0)
+"""``tta_late_pad_<w>`` = tta_miss_fraction + w * late_pad_miss_fraction, one metric per weight: the decisions a
+little pixel noise turns (label-free: coin tosses in the closed loop, which the robust misses count only where a
+copy also misses) beside the final decisions that miss on the pads' axes. It predicts a look's level better than the
+robust misses and orders the looks of a policy near the floor worse (docs/decisions.md, 2026-12-22)"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
            "slide_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction",
@@ -69,13 +75,15 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
            *(f"weighted_pad_miss_{w}" for w in EARLY_WEIGHTS), "pad_excess", "late_pad_excess",
            *(f"weighted_pad_excess_{w}" for w in EARLY_WEIGHTS),
            "tta_miss_fraction", "tta_shift", *(f"weighted_tta_pad_miss_{w}" for w in EARLY_WEIGHTS),
-           *(f"weighted_tta_graded_pad_miss_{w}" for w in EARLY_WEIGHTS))
+           *(f"weighted_tta_graded_pad_miss_{w}" for w in EARLY_WEIGHTS),
+           *(f"tta_late_pad_{w}" for w in LATE_WEIGHTS))
 """the candidates; the last of them: the test-time augmentation's own share of moved decisions (label-free), and the
 weighted pad misses counted robustly: a frame misses where the policy's action on it or on a perturbed copy misses
 (s2r.gap.metrics.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed
 loop's next look corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two
 the wrong way round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads'
-tolerance, a whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere"""
+tolerance, a whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere;
+and the turned decisions beside the plain late pad misses (LATE_WEIGHTS)"""
 
 
 def gap_values(gap: dict) -> dict:
@@ -101,7 +109,8 @@ def gap_values(gap: dict) -> dict:
 
 def add_derived(values: dict) -> dict:
     """``values`` with the metrics derived from others added where missing (pairs written before they existed):
-    its LOG_SCALE metrics' log10 and the weighted misses (EARLY_WEIGHTS), the robust ones among them."""
+    its LOG_SCALE metrics' log10, the weighted misses (EARLY_WEIGHTS), the robust ones among them, and the turned
+    decisions beside the late pad misses (LATE_WEIGHTS)."""
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
@@ -115,6 +124,9 @@ def add_derived(values: dict) -> dict:
         late, early = values.get(late_key), values.get(early_key)
         for w in EARLY_WEIGHTS:
             values.setdefault(f"{name}_{w}", None if late is None or early is None else float(late + w * early))
+    tta, late = values.get("tta_miss_fraction"), values.get("late_pad_miss_fraction")
+    for w in LATE_WEIGHTS:
+        values.setdefault(f"tta_late_pad_{w}", None if tta is None or late is None else float(tta + w * late))
     return values
 
 
@@ -334,14 +346,23 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 """metrics a log without the commanded actions still has (the open-loop ones compare the policy with them)"""
 
 
-def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None) -> tuple[dict, dict, dict]:
+def check_headline(headline: str | None, metrics=METRICS) -> None:
+    """A headline fixed in advance must be one of the candidates: a ValueError that names them otherwise."""
+    if headline is not None and headline not in metrics:
+        raise ValueError(f"headline {headline!r} is not a gap metric; give one of {', '.join(metrics)}")
+
+
+def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
+             fixed: str | None = None) -> tuple[dict, dict, dict]:
     """(the headline's figures, its metric under ``metric``; the leave-one-domain-out picks and predictions;
     dict(per_policy=its calibrations, pooled=the pooled one, scores=every metric's scores)). ``ceilings``: the
-    pairs' rank_ceilings, where the caller has them already."""
+    pairs' rank_ceilings, where the caller has them already. ``fixed``: a headline fixed in advance (on earlier
+    tables): every fold calibrates it instead of choosing, so the figures test that choice."""
+    check_headline(fixed, metrics)
     ceilings = rank_ceilings(pairs) if ceilings is None else ceilings
     scores = {m: metric_scores(pairs, m) for m in metrics}
-    lodo = leave_one_domain_out(pairs, metrics) if len({p["domain"] for p in pairs}) > 1 else dict(picks={},
-                                                                                                 predictions=[])
+    lodo = (leave_one_domain_out(pairs, metrics if fixed is None else (fixed,))
+            if len({p["domain"] for p in pairs}) > 1 else dict(picks={}, predictions=[]))
     counts = Counter(lodo["picks"].values())
     # the metric picked in most folds; a tie between folds' picks goes to the better rank on the whole table
     top = [m for m, c in counts.items() if c == max(counts.values())] if counts else list(metrics)
@@ -363,20 +384,23 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None) -> tuple[
                    lodo_within_10_ceiling=float(np.average([w for w, _ in sized], weights=[k for _, k in sized]))
                    if sized else None,
                    lodo_refused=int(len(hits) - len(made)),
-                   lodo_within_10_of_predicted=float(np.mean(made)) if made else None)
+                   lodo_within_10_of_predicted=float(np.mean(made)) if made else None,
+                   fixed_in_advance=fixed is not None)
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
 
-def summarize(pairs: list[dict], metrics=METRICS) -> dict:
+def summarize(pairs: list[dict], metrics=METRICS, headline: str | None = None) -> dict:
     """transfer.json's verdict: scores per metric, the headline (picked in most leave-one-domain-out folds) with
     its figures, the calibrations per policy and pooled, and each policy's rank ceiling (policy_ceiling: how
     well its measured successes could be ranked at all). The same for the metrics a log without commanded
     actions has (``label_free``): each calibration carries that one as its ``fallback``. Each pair's gap gains its
-    derived metrics (log scale, weighted misses) in place."""
+    derived metrics (log scale, weighted misses) in place. ``headline``: a metric fixed in advance (_verdict); the
+    label-free fallback is still chosen fold by fold."""
+    check_headline(headline, metrics)
     for p in pairs:
         add_derived(p["gap"])
     ceilings = rank_ceilings(pairs)
-    figures, lodo, cal = _verdict(pairs, metrics, ceilings)
+    figures, lodo, cal = _verdict(pairs, metrics, ceilings, headline)
     cals, label_free = cal["per_policy"], None
     free = [m for m in metrics if m in LABEL_FREE]
     if free and figures["metric"] not in free:
@@ -388,18 +412,18 @@ def summarize(pairs: list[dict], metrics=METRICS) -> dict:
                 calibrations=cals, pooled_calibration=cal["pooled"], label_free=label_free, rank_ceilings=ceilings)
 
 
-def held_out_policies(pairs: list[dict], held, metrics=METRICS) -> dict:
+def held_out_policies(pairs: list[dict], held, metrics=METRICS, headline: str | None = None) -> dict:
     """What a new policy can expect of the verdict: the headline chosen and the pooled line fitted without the
     ``held`` policies, as for a table they were never in, then scored on each of them: the Spearman rho of its
     domains (None where it has no order: has_order) and how many of its pairs the pooled line (what a bundle without
-    its own table borrows) predicts within 10 points."""
+    its own table borrows) predicts within 10 points. ``headline``: a metric fixed in advance (_verdict)."""
     import copy
 
     pairs = copy.deepcopy(pairs)  # the derived metrics are added in place
     for p in pairs:
         add_derived(p["gap"])
     rest = [p for p in pairs if p["policy"] not in held]
-    figures, _, cal = _verdict(rest, metrics)  # the headline and its pooled line alone: no label-free verdict
+    figures, _, cal = _verdict(rest, metrics, fixed=headline)  # the headline and its pooled line alone
     metric, pooled = figures["metric"], cal["pooled"]
     out = {}
     for pol in held:
@@ -425,6 +449,7 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO", "add_derived", "choose",
-           "envelope", "fit", "gap_values", "has_order", "leave_one_domain_out", "metric_scores", "policy_ceiling",
-           "predict", "predicted_success", "rank_ceilings", "rank_score", "summarize"]
+__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
+           "add_derived", "check_headline", "choose", "envelope", "fit", "gap_values", "has_order",
+           "leave_one_domain_out", "metric_scores", "policy_ceiling", "predict", "predicted_success", "rank_ceilings",
+           "rank_score", "summarize"]
