@@ -349,7 +349,11 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 def check_headline(headline: str | None, metrics=METRICS) -> None:
     """A headline fixed in advance must be one of the candidates: a ValueError that names them otherwise."""
     if headline is not None and headline not in metrics:
-        raise ValueError(f"headline {headline!r} is not a gap metric; give one of {', '.join(metrics)}")
+        import difflib
+
+        near = difflib.get_close_matches(headline, metrics, n=3)
+        raise ValueError(f"headline {headline!r} is not a gap metric; give one of the {len(metrics)} in "
+                         f"s2r.gap.calibration.METRICS" + (f" (nearest: {', '.join(near)})" if near else ""))
 
 
 def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
