@@ -10,7 +10,6 @@ Writes results/gap_logs_<tag>.json (command, commit, seconds per log, total minu
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 import time
 from pathlib import Path
@@ -18,14 +17,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from s2r.deploy.bundle import sha256  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.randomizers.profiles import domain_names  # noqa: E402
 from s2r.transfer import TransferConfig, gap_log  # noqa: E402
 from provenance import git_commit  # noqa: E402
-
-
-def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def main() -> None:
@@ -44,7 +40,7 @@ def main() -> None:
         log = gap_log(cfg, d, args.size)
         old = args.against / log.name if args.against else None
         logs[d] = dict(seconds=time.time() - t, bytes=log.stat().st_size,
-                       same_as_against=_sha(log) == _sha(old) if old is not None and old.exists() else None)
+                       same_as_against=sha256(log) == sha256(old) if old is not None and old.exists() else None)
         print(d, f"{logs[d]['seconds']:.1f} s", "same" if logs[d]["same_as_against"] else "", flush=True)
     write_json(ROOT / "results" / f"gap_logs_{args.tag}.json",
                dict(command="python scripts/bench_gap_logs.py " + " ".join(sys.argv[1:]), commit=git_commit(),

@@ -400,7 +400,6 @@ def summarize(pairs: list[dict], metrics=METRICS, headline: str | None = None) -
     actions has (``label_free``): each calibration carries that one as its ``fallback``. Each pair's gap gains its
     derived metrics (log scale, weighted misses) in place. ``headline``: a metric fixed in advance (_verdict); the
     label-free fallback is still chosen fold by fold."""
-    check_headline(headline, metrics)
     for p in pairs:
         add_derived(p["gap"])
     ceilings = rank_ceilings(pairs)
