@@ -3,6 +3,7 @@ report needs; ``OutputLog`` writes replay.mcap (the camera messages as they were
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from concurrent.futures import ThreadPoolExecutor
@@ -91,6 +92,18 @@ def _safe(topic: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", topic.strip("/")) or "topic"
 
 
+def _heap_trimmer():
+    """glibc's malloc_trim, or a no-op off glibc. A batch frees its buffers (chunks, frames, activations) into a heap
+    where each batch's kept results sit above them; untrimmed, those free pages stay resident and the peak RSS grows
+    by about a JPEG per frame over a long log (docs/decisions.md, 2026-12-22)."""
+    import ctypes
+    import platform
+
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        return functools.partial(ctypes.CDLL(None).malloc_trim, 0)
+    return lambda: None
+
+
 class Replayer:
     """Replays logs through one bundle; ``cfg`` is the ReplayConfig."""
 
@@ -99,6 +112,7 @@ class Replayer:
         self.meta = policy.meta
         self.size = self.meta["observation"]["image"]["height"]
         self.pool = ThreadPoolExecutor(cfg.decode_threads)
+        self.trim = _heap_trimmer()
         self.ref = policy.reference
         if self.ref is None:
             raise BundleError(f"bundle {policy.path}: sim_reference.npz is missing; re-run `s2r export`")
@@ -164,6 +178,8 @@ class Replayer:
         rows = self._run_policy(acc, batch, times)
         if self.rerun is not None:
             self._to_rerun(st.topic, batch, rows, thumbs)
+        del batch, imgs, results
+        self.trim()  # once a batch: a syscall per 64 frames, no measurable cost
         return rows
 
     def _to_rerun(self, topic: str, imgs: np.ndarray, rows: list, thumbs: list) -> None:
@@ -201,15 +217,15 @@ class Replayer:
         return [(lt, t, a, o) for (t, lt), a, o in zip(times, acts, ood)]
 
     def _tta(self, imgs: np.ndarray, states, stamps: list) -> np.ndarray:
-        """The policy's actions on the batch's perturbed copies, [frames, views, action] (views in TTA_VIEWS order),
-        from one forward pass over all of them."""
+        """The policy's actions on the batch's perturbed copies, [frames, views, action] (views in TTA_VIEWS order).
+        One pass per view, each the batch's own size: a pass over all the views at once needs buffers larger than
+        the plain pass's, which the heap does not reuse, and the peak RSS then creeps up over a long log."""
         from s2r.gap.metrics import TTA_VIEWS, tta_views
 
         views = tta_views(imgs, stamps)
-        x = torch.from_numpy(np.concatenate([views[v] for v in TTA_VIEWS]))
         with torch.no_grad(), torch.jit.optimized_execution(False):
-            a = self.p.module.features_and_action(x, states.repeat(len(TTA_VIEWS), 1))[1].numpy()
-        return a.reshape(len(TTA_VIEWS), len(imgs), -1).transpose(1, 0, 2)
+            a = [self.p.module.features_and_action(torch.from_numpy(views[v]), states)[1].numpy() for v in TTA_VIEWS]
+        return np.stack(a, axis=1)
 
     # ------------------------------------------------------------------ per file
     def _image_topics(self, path: Path, sc) -> dict:
