@@ -3,8 +3,8 @@ report needs; ``OutputLog`` writes replay.mcap (the camera messages as they were
 
 from __future__ import annotations
 
-import functools
 import json
+import os
 import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -92,16 +92,33 @@ def _safe(topic: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", topic.strip("/")) or "topic"
 
 
-def _heap_trimmer():
-    """glibc's malloc_trim, or a no-op off glibc. A batch frees its buffers (chunks, frames, activations) into a heap
-    where each batch's kept results sit above them; untrimmed, those free pages stay resident and the peak RSS grows
-    by about a JPEG per frame over a long log (docs/decisions.md, 2026-12-22)."""
-    import ctypes
-    import platform
+class HeapTrimmer:
+    """Returns freed heap pages to the kernel (glibc's malloc_trim) once the RSS after a batch has grown ``slack_mb``
+    past the first batch's after the last trim; a no-op off glibc on Linux. A batch frees its buffers (chunks,
+    frames, activations) into a heap where each batch's kept results sit above them; untrimmed, those free pages stay
+    resident and the peak RSS grows by about a JPEG per frame over a long log. Trimming after every batch costs
+    10-15% of the replay's speed (the next batch faults its pages in again), hence the slack (docs/decisions.md,
+    2026-12-22)."""
 
-    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
-        return functools.partial(ctypes.CDLL(None).malloc_trim, 0)
-    return lambda: None
+    def __init__(self, slack_mb: int = 32):
+        import ctypes
+        import platform
+
+        self.trim = None
+        if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+            self.trim, self.page = ctypes.CDLL(None).malloc_trim, os.sysconf("SC_PAGE_SIZE")
+        self.slack, self.ref = slack_mb * 2**20, None
+
+    def __call__(self) -> None:
+        if self.trim is None:
+            return
+        with open("/proc/self/statm") as f:
+            rss = int(f.read().split()[1]) * self.page
+        if self.ref is None:
+            self.ref = rss  # a batch's working set, faulted in again after the trim
+        elif rss > self.ref + self.slack:
+            self.trim(0)
+            self.ref = None
 
 
 class Replayer:
@@ -112,7 +129,7 @@ class Replayer:
         self.meta = policy.meta
         self.size = self.meta["observation"]["image"]["height"]
         self.pool = ThreadPoolExecutor(cfg.decode_threads)
-        self.trim = _heap_trimmer()
+        self.trim = HeapTrimmer()
         self.ref = policy.reference
         if self.ref is None:
             raise BundleError(f"bundle {policy.path}: sim_reference.npz is missing; re-run `s2r export`")
@@ -179,7 +196,7 @@ class Replayer:
         if self.rerun is not None:
             self._to_rerun(st.topic, batch, rows, thumbs)
         del batch, imgs, results
-        self.trim()  # once a batch: a syscall per 64 frames, no measurable cost
+        self.trim()
         return rows
 
     def _to_rerun(self, topic: str, imgs: np.ndarray, rows: list, thumbs: list) -> None:
