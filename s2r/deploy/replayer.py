@@ -93,32 +93,32 @@ def _safe(topic: str) -> str:
 
 
 class HeapTrimmer:
-    """Returns freed heap pages to the kernel (glibc's malloc_trim) once the RSS after a batch has grown ``slack_mb``
-    past the first batch's after the last trim; a no-op off glibc on Linux. A batch frees its buffers (chunks,
-    frames, activations) into a heap where each batch's kept results sit above them; untrimmed, those free pages stay
-    resident and the peak RSS grows by about a JPEG per frame over a long log. Trimming after every batch costs
-    10-15% of the replay's speed (the next batch faults its pages in again), hence the slack (docs/decisions.md,
-    2026-12-22)."""
+    """Called after each batch: returns freed heap pages to the kernel (glibc's malloc_trim) once the RSS has grown
+    ``slack_mb`` past the first batch's after the last trim; a no-op except on Linux with glibc. A batch frees its
+    buffers (chunks, frames, activations) into a heap where each batch's kept results sit above them; untrimmed,
+    those free pages stay resident and the peak RSS grows by about a JPEG per frame over a long log. Trimming after
+    every batch costs 10-15% of the replay's speed (the next batch faults its pages in again), hence the slack
+    (docs/decisions.md, 2026-12-22)."""
 
     def __init__(self, slack_mb: int = 32):
         import ctypes
         import platform
 
-        self.trim = None
+        self._malloc_trim = None
         if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
-            self.trim, self.page = ctypes.CDLL(None).malloc_trim, os.sysconf("SC_PAGE_SIZE")
-        self.slack, self.ref = slack_mb * 2**20, None
+            self._malloc_trim, self._page = ctypes.CDLL(None).malloc_trim, os.sysconf("SC_PAGE_SIZE")
+        self.slack, self.working_set = slack_mb * 2**20, None
 
     def __call__(self) -> None:
-        if self.trim is None:
+        if self._malloc_trim is None:
             return
         with open("/proc/self/statm") as f:
-            rss = int(f.read().split()[1]) * self.page
-        if self.ref is None:
-            self.ref = rss  # a batch's working set, faulted in again after the trim
-        elif rss > self.ref + self.slack:
-            self.trim(0)
-            self.ref = None
+            rss = int(f.read().split()[1]) * self._page
+        if self.working_set is None:
+            self.working_set = rss  # the first batch after a trim has faulted its pages in again
+        elif rss > self.working_set + self.slack:
+            self._malloc_trim(0)
+            self.working_set = None
 
 
 class Replayer:
@@ -129,7 +129,7 @@ class Replayer:
         self.meta = policy.meta
         self.size = self.meta["observation"]["image"]["height"]
         self.pool = ThreadPoolExecutor(cfg.decode_threads)
-        self.trim = HeapTrimmer()
+        self.heap = HeapTrimmer()
         self.ref = policy.reference
         if self.ref is None:
             raise BundleError(f"bundle {policy.path}: sim_reference.npz is missing; re-run `s2r export`")
@@ -195,8 +195,8 @@ class Replayer:
         rows = self._run_policy(acc, batch, times)
         if self.rerun is not None:
             self._to_rerun(st.topic, batch, rows, thumbs)
-        del batch, imgs, results
-        self.trim()
+        del batch, imgs, results  # freed before the trim, not at the return
+        self.heap()
         return rows
 
     def _to_rerun(self, topic: str, imgs: np.ndarray, rows: list, thumbs: list) -> None:
