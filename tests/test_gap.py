@@ -91,6 +91,24 @@ def test_slide_frames_are_the_open_commands_before_a_close():
     assert no_close["slide_frames"] == 0 and no_close["slide_error_m"] is None
 
 
+def test_premature_closes_count_the_open_frames_before_the_slide_by_hand():
+    from s2r.gap.metrics import open_loop_agreement
+
+    scale = np.array([0.15] * 3 + [-0.5] * 3 + [1.0])
+    logged = np.zeros((6, 7))
+    logged[:, -1] = [1, 1, 1, 1, -1, -1]  # frame 3 is the slide: closing there is one step early, not counted
+    policy = logged.copy()
+    policy[1, -1] = policy[3, -1] = -1.0  # closes on air at frame 1, and at the slide
+    policy[5, -1] = 1.0  # opens where the log closes: a miss, not a premature close
+    views = np.repeat(policy[:, None], 2, axis=1)
+    views[2, 1, -1] = -1.0  # a perturbed copy closes at frame 2
+    ole = open_loop_agreement(policy, logged, scale, views=views)
+    assert ole["premature_close_fraction"] == pytest.approx(1 / 3)  # frames 0-2 are open before the slide
+    assert ole["tta_premature_close_fraction"] == pytest.approx(2 / 3)
+    assert open_loop_agreement(policy, logged, scale)["tta_premature_close_fraction"] is None
+    assert open_loop_agreement(policy[4:], logged[4:], scale)["premature_close_fraction"] is None  # never open
+
+
 def test_the_misses_weighted_by_what_the_closed_loop_corrects():
     """rel_miss_fraction: 1 cm plus 20% of the commanded move (a 2 cm error on a 15 cm move is looked at again from
     nearer; on a 3 cm slide it is a miss); late_miss_fraction: the frames from the slide on (slide, close, lift);

@@ -326,3 +326,14 @@ def test_the_turned_decisions_beside_the_late_pad_misses_are_derived_per_weight(
     assert all(f"tta_late_pad_{w}" in METRICS for w in LATE_WEIGHTS)
     assert v["tta_late_pad_2.5"] == pytest.approx(0.1 + 2.5 * 0.3) and v["tta_late_pad_1.0"] == pytest.approx(0.4)
     assert add_derived(dict(tta_miss_fraction=0.1))["tta_late_pad_2.5"] is None  # a log without joint states
+
+
+def test_the_premature_closes_beside_the_graded_misses_are_derived_per_weight():
+    from s2r.gap.calibration import CLOSE_WEIGHTS, METRICS, add_derived, gap_values
+
+    assert all(f"graded_0.4_close_{w}" in METRICS for w in CLOSE_WEIGHTS)
+    v = gap_values(dict(open_loop_error=dict(late_tta_graded_pad_miss=0.3, early_tta_graded_pad_miss=0.5,
+                                             tta_premature_close_fraction=0.05)))
+    assert v["graded_0.4_close_2.0"] == pytest.approx(0.3 + 0.4 * 0.5 + 2 * 0.05)
+    no_closes = add_derived(dict(late_tta_graded_pad_miss=0.3, early_tta_graded_pad_miss=0.5))
+    assert no_closes["graded_0.4_close_1.0"] is None  # a replay without TTA

@@ -68,6 +68,11 @@ little pixel noise turns (label-free: coin tosses in the closed loop, which the 
 copy also misses) beside the final decisions that miss on the pads' axes. It predicts a look's level better than the
 robust misses and orders the looks of a policy near the floor worse (docs/decisions.md, 2026-12-22)"""
 
+CLOSE_WEIGHTS = (1.0, 2.0, 4.0)
+"""``graded_0.4_close_<w>`` = weighted_tta_graded_pad_miss_0.4 + w * tta_premature_close_fraction: the headline that
+Tables R and S chose, beside the gripper closes on air that no later look undoes. Tried on those two tables' dumps
+only, so it joins the candidates to be tested on the next table's protocol (docs/decisions.md, 2026-12-22)"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
            "slide_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction",
@@ -76,14 +81,14 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
            *(f"weighted_pad_excess_{w}" for w in EARLY_WEIGHTS),
            "tta_miss_fraction", "tta_shift", *(f"weighted_tta_pad_miss_{w}" for w in EARLY_WEIGHTS),
            *(f"weighted_tta_graded_pad_miss_{w}" for w in EARLY_WEIGHTS),
-           *(f"tta_late_pad_{w}" for w in LATE_WEIGHTS))
+           *(f"tta_late_pad_{w}" for w in LATE_WEIGHTS), *(f"graded_0.4_close_{w}" for w in CLOSE_WEIGHTS))
 """the candidates; the last of them: the test-time augmentation's own share of moved decisions (label-free), and the
 weighted pad misses counted robustly: a frame misses where the policy's action on it or on a perturbed copy misses
 (s2r.gap.metrics.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed
 loop's next look corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two
 the wrong way round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads'
 tolerance, a whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere;
-and the turned decisions beside the plain late pad misses (LATE_WEIGHTS)"""
+the turned decisions beside the plain late pad misses (LATE_WEIGHTS); and the premature closes (CLOSE_WEIGHTS)"""
 
 
 def gap_values(gap: dict) -> dict:
@@ -103,14 +108,17 @@ def gap_values(gap: dict) -> dict:
              early_tta_pad_miss_fraction=ole.get("early_tta_pad_miss_fraction"),
              late_tta_graded_pad_miss=ole.get("late_tta_graded_pad_miss"),
              early_tta_graded_pad_miss=ole.get("early_tta_graded_pad_miss"),
+             premature_close_fraction=ole.get("premature_close_fraction"),
+             tta_premature_close_fraction=ole.get("tta_premature_close_fraction"),
              tta_miss_fraction=tta.get("miss_fraction"), tta_shift=tta.get("shift_m"))
     return add_derived(v)
 
 
 def add_derived(values: dict) -> dict:
     """``values`` with the metrics derived from others added where missing (pairs written before they existed):
-    its LOG_SCALE metrics' log10, the weighted misses (EARLY_WEIGHTS), the robust ones among them, and the turned
-    decisions beside the late pad misses (LATE_WEIGHTS)."""
+    its LOG_SCALE metrics' log10, the weighted misses (EARLY_WEIGHTS), the robust ones among them, the turned
+    decisions beside the late pad misses (LATE_WEIGHTS) and the premature closes beside the graded ones
+    (CLOSE_WEIGHTS)."""
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
@@ -127,6 +135,10 @@ def add_derived(values: dict) -> dict:
     tta, late = values.get("tta_miss_fraction"), values.get("late_pad_miss_fraction")
     for w in LATE_WEIGHTS:
         values.setdefault(f"tta_late_pad_{w}", None if tta is None or late is None else float(tta + w * late))
+    graded, closes = values.get("weighted_tta_graded_pad_miss_0.4"), values.get("tta_premature_close_fraction")
+    for w in CLOSE_WEIGHTS:
+        values.setdefault(f"graded_0.4_close_{w}", None if graded is None or closes is None else
+                          float(graded + w * closes))
     return values
 
 

@@ -137,7 +137,8 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     perturbed copies, tta_views) the pad misses are also counted *robustly* (``tta_pad_*``): a frame misses where
     the action on it or on any of its copies misses: a decision a little pixel noise turns is a coin toss in the
     closed loop, whose every frame carries its own noise; and *graded* (``tta_graded_pad_miss``): half a miss where
-    the worst of them lies beyond the pads' tolerance, a whole one beyond twice it or with a gripper flip."""
+    the worst of them lies beyond the pads' tolerance, a whole one beyond twice it or with a gripper flip. And the
+    *premature closes* (premature_closes)."""
     err = np.abs(policy / scale - logged / scale).mean(0)
     pos = np.linalg.norm(policy[:, :3] - logged[:, :3], axis=1)
     grip = np.sign(policy[:, -1]) != np.sign(logged[:, -1])
@@ -146,11 +147,26 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     late = slide | (logged[:, -1] < 0)
     rel = (pos > tolerance_m + REL_TOLERANCE * np.linalg.norm(logged[:, :3], axis=1)) | grip
     pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m, views)
-    return dict(**pad, per_dim=err, mean=float(err.mean()), position_error_m=float(pos.mean()),
+    return dict(**pad, **premature_closes(policy, logged, views), per_dim=err, mean=float(err.mean()),
+                position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
                 rel_miss_fraction=float(rel.mean()), late_miss_fraction=_mean_over(miss, late),
                 early_miss_fraction=_mean_over(miss, ~late), slide_frames=int(slide.sum()),
                 slide_error_m=_mean_over(pos, slide), slide_miss_fraction=_mean_over(miss, slide))
+
+
+def premature_closes(policy: np.ndarray, logged: np.ndarray, views: Optional[np.ndarray] = None) -> dict:
+    """The share of the frames on which the log keeps the gripper open, the slide's excepted (closing there is one
+    step early), where the policy closes it (``premature_close_fraction``), or the policy or any of its perturbed
+    copies does (``tta_premature_close_fraction``, None without ``views``): fingers closed on air do not reopen in
+    the closed loop, whatever the next look sees (a lead, not a candidate: docs/decisions.md, 2026-12-22)."""
+    g = logged[:, -1]
+    frames = (g > 0) & ~slide_frames(g)
+    closes = policy[:, -1] < 0
+    out = dict(premature_close_fraction=_mean_over(closes, frames), tta_premature_close_fraction=None)
+    if views is not None:
+        out["tta_premature_close_fraction"] = _mean_over(closes | (np.asarray(views)[:, :, -1] < 0).any(1), frames)
+    return out
 
 
 def _mean_over(x: np.ndarray, frames: np.ndarray) -> Optional[float]:
