@@ -430,7 +430,9 @@ class Replayer:
                         "the misses before it (the approach); rel_miss_fraction: "
                         f"the tolerance grown by {REL_TOLERANCE:g} of the commanded move; pad_*: the same on the "
                         f"gripper's axes ({MISS_TOLERANCE_M * 100:g} cm across the pads and in height, "
-                        f"{CLOSING_SLACK_M * 100:.2g} cm along the closing axis), on the frames with joint states"}
+                        f"{CLOSING_SLACK_M * 100:.2g} cm along the closing axis), on the frames with joint states; "
+                        "premature_close_fraction: the frames the log keeps the gripper open on, the slide's "
+                        "excepted, where the policy closes it (tta_: or a perturbed copy does)"}
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure

@@ -14,7 +14,8 @@
   the gripper decision wrong): a closed-loop grasp fails on one bad decision near the dice, not on the mean.
   Where the log's joint states give the tcp's orientation, also the *pad misses*: the same error resolved on the
   gripper's axes, with the tolerance the fingers have along each (tight across the pads and in height, the open
-  stroke's slack along the closing axis).
+  stroke's slack along the closing axis). And the *premature closes*: the policy closing the gripper where the log
+  keeps it open, which no later look undoes.
 - Test-time augmentation (label-free, policy-sensitive): how far the policy's action moves when its input frame is
   perturbed a little (seeded pixel noise, a dimmer exposure): a look the policy has learned to read gives the same
   action through such perturbations; one it reads near the edge of what it knows does not.
@@ -159,7 +160,7 @@ def premature_closes(policy: np.ndarray, logged: np.ndarray, views: Optional[np.
     """The share of the frames on which the log keeps the gripper open, the slide's excepted (closing there is one
     step early), where the policy closes it (``premature_close_fraction``), or the policy or any of its perturbed
     copies does (``tta_premature_close_fraction``, None without ``views``): fingers closed on air do not reopen in
-    the closed loop, whatever the next look sees (a lead, not a candidate: docs/decisions.md, 2026-12-22)."""
+    the closed loop, whatever the next look sees (docs/decisions.md, 2026-12-22)."""
     g = logged[:, -1]
     frames = (g > 0) & ~slide_frames(g)
     closes = policy[:, -1] < 0
