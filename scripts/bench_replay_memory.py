@@ -3,8 +3,8 @@ whose peak RSS is read from the kernel. Flat means the peak does not grow with t
 
     python scripts/bench_replay_memory.py [--policy BUNDLE] [--frames 100 1000 3000 10000] [--out results/X.json]
 
-The frames are one 1920x1080 JPEG (~23 kB, a smooth gradient) repeated, what the memory test in
-tests/test_replay.py writes; only the length changes between the logs.
+The frames are one 1920x1080 JPEG (~23 kB, a smooth gradient) repeated; only the length changes between the logs.
+`peak_rss_mb` and `write_images` are also the memory test's (tests/test_replay.py).
 """
 
 from __future__ import annotations
@@ -20,39 +20,49 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+T0 = 1_700_000_000_000_000_000
+
 _CHILD = ("import resource, subprocess, sys; r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
           "print(r.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss // 1024); "
-          "print(r.stdout.strip().splitlines()[-1] if r.returncode == 0 else r.stderr[-1500:])")
+          "print(r.stderr[-1500:], file=sys.stderr)")
 
 
-def write_log(path: Path, frames: int) -> None:
+def peak_rss_mb(policy: Path, log: Path, out: Path) -> int:
+    """`s2r replay --no-figures` in a fresh process, its peak RSS (MB) read from the kernel by a parent that has no
+    other child."""
+    r = subprocess.run([sys.executable, "-c", _CHILD, sys.executable, "-m", "s2r", "replay", "--policy", str(policy),
+                        "--mcap", str(log), "--out", str(out), "--no-figures"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=600)
+    rc, mb = r.stdout.split()
+    if rc != "0":
+        raise RuntimeError(f"s2r replay of {log} failed: {r.stderr}")
+    return int(mb)
+
+
+def write_images(path: Path, n: int, h: int, w: int, fmt: str) -> Path:
+    """n frames of h x w: raw rgb8, or one JPEG repeated (what a camera's CompressedImage stream weighs)."""
     from mcap_ros2.writer import Writer
 
     from s2r.deploy.ros2msgs import SCHEMAS, header
 
-    yy, xx = np.indices((1080, 1920))
-    img = np.dstack([xx * 255 // 1920, yy * 255 // 1080, (xx + yy) % 256]).astype(np.uint8)
-    data = cv2.imencode(".jpg", img[..., ::-1])[1].tobytes()
-    t0 = 1_700_000_000_000_000_000
+    yy, xx = np.indices((h, w))
+    img = np.dstack([(xx * 255 // w), (yy * 255 // h), ((xx + yy) % 256)]).astype(np.uint8)
     with open(path, "wb") as f:
-        w = Writer(f)
-        s = w.register_msgdef("sensor_msgs/msg/CompressedImage", SCHEMAS["sensor_msgs/msg/CompressedImage"])
-        for i in range(frames):
-            t = t0 + i * 33_000_000
-            w.write_message("/cam/image", s, {"header": header(t, "cam"), "format": "jpeg", "data": data},
-                            log_time=t, publish_time=t)
-        w.finish()
-
-
-def peak_rss_mb(policy: Path, log: Path, out: Path) -> tuple[int, dict]:
-    """`s2r replay --no-figures` in a grandchild; its parent has no other child, so RUSAGE_CHILDREN is its peak."""
-    cmd = [sys.executable, "-c", _CHILD, sys.executable, "-m", "s2r", "replay", "--policy", str(policy),
-           "--mcap", str(log), "--out", str(out), "--no-figures"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    rc, mb = r.stdout.split("\n", 1)[0].split()
-    if rc != "0":
-        raise SystemExit(f"replay of {log} failed: {r.stdout[-1500:]}")
-    return int(mb), json.loads(r.stdout.split("\n", 1)[1])
+        wr = Writer(f)
+        if fmt == "jpeg":
+            s = wr.register_msgdef("sensor_msgs/msg/CompressedImage", SCHEMAS["sensor_msgs/msg/CompressedImage"])
+            data = cv2.imencode(".jpg", img[..., ::-1])[1].tobytes()
+        else:
+            s = wr.register_msgdef("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])
+        for i in range(n):
+            t = T0 + i * 33_000_000
+            msg = ({"header": header(t, "cam"), "format": "jpeg", "data": data} if fmt == "jpeg" else
+                   {"header": header(t, "cam"), "height": h, "width": w, "encoding": "rgb8", "is_bigendian": 0,
+                    "step": w * 3, "data": np.roll(img, i, axis=1).tobytes()})
+            wr.write_message("/cam/image", s, msg, log_time=t, publish_time=t)
+        wr.finish()
+    return path
 
 
 def main() -> None:
@@ -69,13 +79,12 @@ def main() -> None:
         args.policy = default_bundle(tmp)
     rows = []
     for n in args.frames:
-        log = tmp / f"j{n}.mcap"
-        write_log(log, n)
+        log = write_images(tmp / f"j{n}.mcap", n, 1080, 1920, "jpeg")
         t = time.time()
-        mb, rep = peak_rss_mb(args.policy, log, tmp / f"o{n}")
-        rows.append(dict(frames=n, peak_rss_mb=mb, frames_per_s=round(rep["frames_per_s"], 1),
-                         process_wall_s=round(time.time() - t, 1)))
-        print(f"{n:6d} frames: peak RSS {mb} MB, {rep['frames_per_s']:.0f} frames/s", flush=True)
+        mb = peak_rss_mb(args.policy, log, tmp / f"o{n}")
+        fps = json.loads((tmp / f"o{n}" / "report.json").read_text())["frames_per_s"]
+        rows.append(dict(frames=n, peak_rss_mb=mb, frames_per_s=round(fps, 1), process_wall_s=round(time.time() - t, 1)))
+        print(f"{n:6d} frames: peak RSS {mb} MB, {fps:.0f} frames/s", flush=True)
         log.unlink()
     res = dict(command="python scripts/bench_replay_memory.py " + " ".join(sys.argv[1:]), policy=str(args.policy),
                runs=rows, growth_mb=rows[-1]["peak_rss_mb"] - rows[0]["peak_rss_mb"])

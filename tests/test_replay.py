@@ -398,54 +398,17 @@ def test_calibrations_pair_by_namespace_frame_id_or_as_the_only_one_and_a_mismat
     assert t["/cam/image"]["frames"] == 2
 
 
-_PEAK_RSS = ("import resource, subprocess, sys; r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
-             "print(r.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss // 1024); "
-             "print(r.stderr[-1500:], file=sys.stderr)")
-
-
-def _replay_peak_rss_mb(bundle, log, out) -> int:
-    """`s2r replay` in a fresh process, its peak RSS (MB) read from the kernel by a parent that has no other child."""
-    r = subprocess.run([sys.executable, "-c", _PEAK_RSS, sys.executable, "-m", "s2r", "replay", "--policy",
-                        str(bundle), "--mcap", str(log), "--out", str(out), "--no-figures"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=600)
-    rc, mb = r.stdout.split()
-    assert rc == "0", r.stderr
-    return int(mb)
-
-
-def _write_images(path, n: int, h: int, w: int, fmt: str):
-    """n frames of h x w: raw rgb8, or one JPEG repeated (what a camera's CompressedImage stream weighs)."""
-    from mcap_ros2.writer import Writer
-
-    from s2r.deploy.ros2msgs import SCHEMAS, header
-
-    yy, xx = np.indices((h, w))
-    img = np.dstack([(xx * 255 // w), (yy * 255 // h), ((xx + yy) % 256)]).astype(np.uint8)
-    with open(path, "wb") as f:
-        wr = Writer(f)
-        if fmt == "jpeg":
-            s = wr.register_msgdef("sensor_msgs/msg/CompressedImage", SCHEMAS["sensor_msgs/msg/CompressedImage"])
-            data = cv2.imencode(".jpg", img[..., ::-1])[1].tobytes()
-        else:
-            s = wr.register_msgdef("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])
-        for i in range(n):
-            t = mf.T0 + i * 33_000_000
-            msg = ({"header": header(t, "cam"), "format": "jpeg", "data": data} if fmt == "jpeg" else
-                   {"header": header(t, "cam"), "height": h, "width": w, "encoding": "rgb8", "is_bigendian": 0,
-                    "step": w * 3, "data": np.roll(img, i, axis=1).tobytes()})
-            wr.write_message("/cam/image", s, msg, log_time=t, publish_time=t)
-        wr.finish()
-    return path
-
-
 def test_memory_stays_bounded_for_an_8000x8000_frame_and_flat_over_long_1080p_logs(bundle, tmp_path):
     """One 192 MB rgb8 frame, 1080p raw frames beyond a batch's byte bound, and 1080p JPEG logs of 100 and 1,000
     frames: every peak under 1.5 GB, and the 1,000-frame log's peak that of the 100-frame one (flat over the log)."""
-    big = _replay_peak_rss_mb(bundle, _write_images(tmp_path / "big.mcap", 1, 8000, 8000, "raw"), tmp_path / "o1")
+    sys.path.insert(0, str(ROOT / "scripts"))  # the logs and the peak-RSS runner are the memory benchmark's
+    from bench_replay_memory import peak_rss_mb, write_images
+
+    big = peak_rss_mb(bundle, write_images(tmp_path / "big.mcap", 1, 8000, 8000, "raw"), tmp_path / "o1")
     rep = json.loads((tmp_path / "o1" / "report.json").read_text())["files"][0]["topics"][0]
     assert rep["frames"] == 1 and rep["failed_frames"] == 0
-    raw = _replay_peak_rss_mb(bundle, _write_images(tmp_path / "raw.mcap", 40, 1080, 1920, "raw"), tmp_path / "o2")
-    short, long_ = (_replay_peak_rss_mb(bundle, _write_images(tmp_path / f"j{n}.mcap", n, 1080, 1920, "jpeg"),
+    raw = peak_rss_mb(bundle, write_images(tmp_path / "raw.mcap", 40, 1080, 1920, "raw"), tmp_path / "o2")
+    short, long_ = (peak_rss_mb(bundle, write_images(tmp_path / f"j{n}.mcap", n, 1080, 1920, "jpeg"),
                                         tmp_path / f"o{n}") for n in (100, 1000))
     assert json.loads((tmp_path / "o1000" / "report.json").read_text())["files"][0]["topics"][0]["frames"] == 1000
     assert max(big, raw, short, long_) < 1500, (big, raw, short, long_)

@@ -148,7 +148,7 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
     late = slide | (logged[:, -1] < 0)
     rel = (pos > tolerance_m + REL_TOLERANCE * np.linalg.norm(logged[:, :3], axis=1)) | grip
     pad = _pad_fractions(policy, logged, tcp_quat, grip, late, tolerance_m, views)
-    return dict(**pad, **premature_closes(policy, logged, views), per_dim=err, mean=float(err.mean()),
+    return dict(**pad, **premature_closes(policy, logged, slide, views), per_dim=err, mean=float(err.mean()),
                 position_error_m=float(pos.mean()),
                 gripper_disagreement=float(grip.mean()), miss_fraction=float(miss.mean()),
                 rel_miss_fraction=float(rel.mean()), late_miss_fraction=_mean_over(miss, late),
@@ -156,13 +156,13 @@ def open_loop_agreement(policy: np.ndarray, logged: np.ndarray, scale: np.ndarra
                 slide_error_m=_mean_over(pos, slide), slide_miss_fraction=_mean_over(miss, slide))
 
 
-def premature_closes(policy: np.ndarray, logged: np.ndarray, views: Optional[np.ndarray] = None) -> dict:
-    """The share of the frames on which the log keeps the gripper open, the slide's excepted (closing there is one
-    step early), where the policy closes it (``premature_close_fraction``), or the policy or any of its perturbed
-    copies does (``tta_premature_close_fraction``, None without ``views``): fingers closed on air do not reopen in
-    the closed loop, whatever the next look sees (docs/decisions.md, 2026-12-22)."""
-    g = logged[:, -1]
-    frames = (g > 0) & ~slide_frames(g)
+def premature_closes(policy: np.ndarray, logged: np.ndarray, slide: np.ndarray,
+                     views: Optional[np.ndarray] = None) -> dict:
+    """The share of the frames on which the log keeps the gripper open, the ``slide`` frames excepted (closing there
+    is one step early), where the policy closes it (``premature_close_fraction``), or the policy or any of its
+    perturbed copies does (``tta_premature_close_fraction``, None without ``views``): fingers closed on air do not
+    reopen in the closed loop, whatever the next look sees (docs/decisions.md, 2026-12-22)."""
+    frames = (logged[:, -1] > 0) & ~slide
     closes = policy[:, -1] < 0
     out = dict(premature_close_fraction=_mean_over(closes, frames), tta_premature_close_fraction=None)
     if views is not None:
