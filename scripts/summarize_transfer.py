@@ -1,5 +1,6 @@
 """Summarize a transfer run's finished pairs (OUT/pairs/*.json) without running anything: transfer.json's verdict,
-the scatter, and results/transfer_<tag>.json. For a benchmark stopped before its last pairs (it resumes later).
+the scatter (OUT/transfer_<tag>.png), and results/transfer_<tag>.json. For a benchmark stopped before its last
+pairs (it resumes later), or another reading of finished ones.
 
     python scripts/summarize_transfer.py --out runs/transfer --tag 2026-12-16
     python scripts/summarize_transfer.py --out runs/t16 --with-table results/transfer_2026-12-21_t15_heldout.json \
@@ -42,7 +43,9 @@ def main() -> None:
         have = {(p["policy"], p["domain"]) for p in pairs}
         pairs += [p for p in json.loads(table.read_text())["pairs"] if (p["policy"], p["domain"]) not in have]
     res = summarize(pairs, headline=args.headline)
-    plot_pairs(pairs, res, args.out / "transfer.png")
+    # named for the tag: OUT/transfer.png stays the scatter of the verdict in OUT/transfer.json, which a fixed
+    # headline or a joined table would change
+    plot_pairs(pairs, res, args.out / f"transfer_{args.tag}.png")
     if args.png:
         plot_pairs(pairs, res, args.png)
     commit = git_commit()
