@@ -8,7 +8,8 @@ binomial noise of 100 episodes. This runs `s2r eval` on seeds after the table's 
 episodes on), ``--episodes`` more in each of the table's domains, resumably (OUT/topup/<policy>__<domain>.json),
 then ranks the table's own gap values against the first measurement, the new one and both pooled, with each one's
 rank ceiling, and writes results/transfer_<tag>.json. The gaps are the table's: the logs are the same for every
-policy, so only the successes are measured again.
+policy, so only the successes are measured again. ``wall_min`` is this invocation's, over the ``domains_run`` it
+ran itself (a resumed run counts only its own).
 """
 
 from __future__ import annotations
@@ -38,9 +39,10 @@ def _rho(x, y) -> float | None:
     return None if np.isnan(r) else float(r)  # one value everywhere: no order
 
 
-def topped_up(out: Path, bundle: Path, pairs: list[dict], episodes: int) -> dict:
-    """{domain: the new eval report}, running the domains not yet done (ray_traced, ~20x slower, last)."""
-    done, first = {}, pairs[0]["episodes"]
+def topped_up(out: Path, bundle: Path, pairs: list[dict], episodes: int) -> tuple[dict, int]:
+    """({domain: the new eval report}, how many domains ran now): the domains not yet done run (ray_traced, the
+    slowest, last)."""
+    done, first, ran = {}, pairs[0]["episodes"], 0
     (out / "topup").mkdir(exist_ok=True)
     for p in sorted(pairs, key=lambda p: (p["domain"] == "ray_traced", p["domain"])):
         f = out / "topup" / f"{bundle.name}__{p['domain']}.json"
@@ -48,8 +50,9 @@ def topped_up(out: Path, bundle: Path, pairs: list[dict], episodes: int) -> dict
             subprocess.run([sys.executable, "-m", "s2r", "eval", "--policy", str(bundle), "--profile", p["domain"],
                             "--episodes", str(episodes), "--seed", str(SEEDS.test.start + first), "--out", str(f)],
                            check=True, cwd=ROOT)
+            ran += 1
         done[p["domain"]] = json.loads(f.read_text())
-    return done
+    return done, ran
 
 
 def main() -> None:
@@ -66,7 +69,7 @@ def main() -> None:
     if not pairs:
         sys.exit(f"{args.out / 'transfer.json'}: no pairs of policy {args.policy.name}: pass the bundle the table ran")
     t0 = time.time()
-    new = topped_up(args.out, args.policy, pairs, args.episodes)
+    new, ran = topped_up(args.out, args.policy, pairs, args.episodes)
     n0 = pairs[0]["episodes"]
     s0 = np.array([p["success_rate"] for p in pairs])
     s1 = np.array([new[p["domain"]]["success_rate"] for p in pairs])
@@ -78,7 +81,7 @@ def main() -> None:
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", dict(
         what=f"{args.policy.name} of {args.out}: {args.episodes} more episodes a domain after the table's {n0}",
         command="python scripts/bench_topup.py " + " ".join(sys.argv[1:]), commit=git_commit(),
-        date=time.strftime("%Y-%m-%d"), wall_min=(time.time() - t0) / 60, headline=headline,
+        date=time.strftime("%Y-%m-%d"), wall_min=(time.time() - t0) / 60, domains_run=ran, headline=headline,
         rho_first_vs_next=_rho(s0, s1),
         rank_ceilings={k: rank_ceiling(s, [n] * len(s)) for k, (s, n) in readings.items()}, spearman_rho=rho,
         pairs=[dict(domain=p["domain"], first=float(a), next=float(b), both=float(c),
