@@ -397,6 +397,20 @@ def test_shipped_domains_load_and_each_leaves_the_training_ranges():
     assert resolve("ray_traced")[2] == {"shader": "rt-fast"}
 
 
+def test_the_second_set_of_domains_loads_by_path_and_stays_out_of_the_default_set():
+    """Table U's looks (randomizers/domains/second_set/, docs/domains.md) load as files, each leaves `full`, and
+    none joins domain_names(): every command's default stays the shipped twelve that the earlier tables measured."""
+    from s2r.randomizers.profiles import DOMAIN_DIR, domain_names, resolve
+
+    files = sorted((DOMAIN_DIR / "second_set").glob("*.yaml"))
+    assert len(files) == 6 and not {f.stem for f in files} & set(domain_names())
+    _, full, _ = resolve("full")
+    for f in files:
+        name, settings, _ = resolve(str(f))
+        assert name == f.stem and settings != full, f
+        load_profile(str(f))
+
+
 def test_a_domain_written_from_the_documented_format_runs_and_bad_render_settings_are_refused(tmp_path):
     """A domain someone else wrote (docs/domains.md's format), with its own photographs beside it and a shader,
     runs through `--profile FILE`; a wrong shader is refused in one line naming the key."""
