@@ -280,7 +280,7 @@ def plot_pairs(pairs: list[dict], result: dict, path: Path) -> None:
     m = result["headline"]["metric"]
     policies = sorted({p["policy"] for p in pairs})
     domains = sorted({p["domain"] for p in pairs})
-    markers = "osD^v<>ph*XP"
+    markers = "osD^v<>ph*XPd8Hx+1234"  # 21 shapes, the filled first: 18 domains (two sets) without a repeat
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for i, pol in enumerate(policies):
         for j, dom in enumerate(domains):
