@@ -257,7 +257,8 @@ def verdict_lines(result: dict) -> list[str]:
              f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
              f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "
              f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made; a "
-             f"perfect score would reach {h.get('lodo_within_10_ceiling')} at these episode counts)"]
+             f"perfect score would reach {h.get('lodo_within_10_ceiling')} at these episode counts; each policy's "
+             f"mean over its other domains, with no gap, {h.get('lodo_within_10_no_gap')})"]
     for pol, c in result.get("rank_ceilings", {}).items():
         lines.append(f"  rank ceiling {pol}: success sd {c['success_sd']:.3f} beside binomial noise {c['noise_sd']:.3f}"
                      f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "

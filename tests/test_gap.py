@@ -203,6 +203,9 @@ def test_the_held_out_ceiling_is_the_loop_a_perfect_score_would_run_by_hand():
     # the last domain off the line by 0.2: held out, the others' line says 0.7 (miss); held out, the first is
     # predicted -0.03 -> 0 (hit, 0.10 off), the second 0.329 (hit), the third 0.614 (miss, 0.114 off)
     assert lodo_hit_share([0, 1, 2, 3], [[0.1, 0.3, 0.5, 0.9]]) == 0.5
+    # a score with no spread predicts the others' mean (the verdict's no-gap baseline): 0.4 for 0.1, 0.2 for 0.5,
+    # 0.3 for 0.3: one hit in three
+    assert lodo_hit_share([0, 0, 0], [[0.1, 0.5, 0.3]]) == pytest.approx(1 / 3)
     # twelve domains at one true rate of 0.5, 100 episodes: the held-out rate minus the others' mean has sd
     # 0.05 * sqrt(1 + 1/11) = 0.0522, within 0.10 with probability P(|Z| <= 1.915) = 0.945
     assert 0.92 < rank_ceiling([0.5] * 12, [100] * 12)["within_10"] < 0.97

@@ -159,6 +159,11 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
     # ceilings, weighted by their pairs (6 each)
     ceilings = [res["rank_ceilings"][p]["within_10"] for p in ("weak", "strong")]
     assert res["headline"]["lodo_within_10_ceiling"] == pytest.approx(np.mean(ceilings)) and min(ceilings) > 0.85
+    # and what no gap at all reaches: each held-out rate as its policy's mean over its other five domains, which is
+    # off by 1.2 x (the policy's mean - the rate). Strong's rates run 0.95 down to 0.59 by 0.072 (mean 0.77): only
+    # its middle two are within 10 points (0.043 off); weak's run 0.95 to 0.05 by 0.18 (mean 0.5): its middle two
+    # are 0.108 off. 2 of 12
+    assert res["headline"]["lodo_within_10_no_gap"] == pytest.approx(2 / 12)
 
 
 def test_a_prediction_says_whether_its_line_was_shown_to_rank_that_policys_looks():

@@ -23,7 +23,7 @@ from collections import Counter
 
 import numpy as np
 
-from .validation import mmrv, pearson, rank_ceiling, spearman
+from .validation import lodo_hit_share, mmrv, pearson, rank_ceiling, spearman
 
 ORDER_P = 0.05
 """a policy has an order of domains to rank only where its successes differ between domains by more than binomial
@@ -368,6 +368,19 @@ def check_headline(headline: str | None, metrics=METRICS) -> None:
                          f"s2r.gap.calibration.METRICS" + (f" (nearest: {', '.join(near)})" if near else ""))
 
 
+def no_gap_baseline(pairs: list[dict]) -> float | None:
+    """The leave-one-domain-out loop with no gap at all: each held-out rate predicted as its policy's mean over its
+    other domains (a score with no spread: lodo_hit_share), weighted by pairs. The share within 10 points it reaches
+    is what knowing each policy's level alone buys; on looks that barely move a policy it is high, and a score's
+    hits count as evidence only beyond it. Counted on the measured rates, as the headline's lodo_within_10 is."""
+    shares = []
+    for pol in sorted({p["policy"] for p in pairs}):
+        s = [p["success_rate"] for p in pairs if p["policy"] == pol]
+        if len(s) >= 2:
+            shares.append((lodo_hit_share(np.zeros(len(s)), [s]), len(s)))
+    return float(np.average([h for h, _ in shares], weights=[k for _, k in shares])) if shares else None
+
+
 def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
              fixed: str | None = None) -> tuple[dict, dict, dict]:
     """(the headline's figures, its metric under ``metric``; the leave-one-domain-out picks and predictions;
@@ -399,6 +412,7 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
                    lodo_within_10=float(np.mean(hits)) if hits else None,
                    lodo_within_10_ceiling=float(np.average([w for w, _ in sized], weights=[k for _, k in sized]))
                    if sized else None,
+                   lodo_within_10_no_gap=no_gap_baseline(pairs),
                    lodo_refused=int(len(hits) - len(made)),
                    lodo_within_10_of_predicted=float(np.mean(made)) if made else None,
                    fixed_in_advance=fixed is not None)
@@ -466,5 +480,5 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 
 __all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
            "add_derived", "check_headline", "choose", "envelope", "fit", "gap_values", "has_order",
-           "leave_one_domain_out", "metric_scores", "policy_ceiling", "predict", "predicted_success", "rank_ceilings",
-           "rank_score", "summarize"]
+           "leave_one_domain_out", "metric_scores", "no_gap_baseline", "policy_ceiling", "predict", "predicted_success",
+           "rank_ceilings", "rank_score", "summarize"]
