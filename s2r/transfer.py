@@ -240,7 +240,7 @@ def _table(pairs: list[dict], result: dict) -> str:
         v = p["gap"].get(m)
         lines.append(f"{p['policy']:<24} {p['domain']:<18} {p['success_rate']:>8.2f} "
                      f"{'-' if v is None else format(v, '.4g'):>16}")
-    return "\n".join(lines + verdict_lines(result)[:1])
+    return "\n".join(lines + verdict_lines(result)[:2])
 
 
 def _fmt(x: float | None, spec: str) -> str:
@@ -258,7 +258,9 @@ def verdict_lines(result: dict) -> list[str]:
              f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "
              f"outside the calibrated range; {h.get('lodo_within_10_of_predicted')} of the predictions made; a "
              f"perfect score would reach {h.get('lodo_within_10_ceiling')} at these episode counts; each policy's "
-             f"mean over its other domains, with no gap, {h.get('lodo_within_10_no_gap')})"]
+             f"mean over its other domains, with no gap, {h.get('lodo_within_10_no_gap')})",
+             f"  the held-out predictions' Spearman rho with the measured successes, within each policy (+1 at best; "
+             f"harsher than the headline's own order): {h.get('lodo_rank_within')}"]
     for pol, c in result.get("rank_ceilings", {}).items():
         lines.append(f"  rank ceiling {pol}: success sd {c['success_sd']:.3f} beside binomial noise {c['noise_sd']:.3f}"
                      f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "

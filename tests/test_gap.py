@@ -194,6 +194,21 @@ def test_the_rank_ceiling_is_what_the_binomial_noise_of_the_successes_leaves_to_
     assert rank_ceiling([0.5, 0.6], [100, 100])["median_rho"] is None  # two domains: nothing to rank
 
 
+def test_the_held_out_predictions_rank_each_policy_by_hand():
+    """held_out_ranks: Spearman rho of a policy's held-out predictions with its measured successes, by hand."""
+    from s2r.gap.calibration import held_out_ranks
+
+    measured = {"a": [0.8, 0.6, 0.4, 0.2], "b": [0.0, 0.0, 0.0, 0.0], "c": [0.9, 0.5, 0.3, 0.1]}
+    # a: the last two swapped, d = (0, 0, 1, 1): rho = 1 - 6 * 2 / (4 * 15) = 0.8; b: every episode failed, no
+    # order; c: two of its four refused, too few to rank
+    predicted = {"a": [0.7, 0.65, 0.3, 0.35], "b": [0.1, 0.2, 0.3, 0.4], "c": [0.8, None, None, 0.2]}
+    pairs = [dict(policy=k, domain=f"d{i}", success_rate=v, episodes=100) for k, vs in measured.items()
+             for i, v in enumerate(vs)]
+    preds = [dict(policy=k, domain=f"d{i}", measured=measured[k][i], predicted=v) for k, vs in predicted.items()
+             for i, v in enumerate(vs)]
+    assert held_out_ranks(pairs, preds) == {"a": pytest.approx(0.8), "b": None, "c": None}
+
+
 def test_the_held_out_ceiling_is_the_loop_a_perfect_score_would_run_by_hand():
     """lodo_hit_share: each domain predicted from the least-squares line through the others; rank_ceiling's
     within_10: that loop for the true rates as the score, against binomial re-measurements."""

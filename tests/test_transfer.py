@@ -164,6 +164,8 @@ def test_the_headline_is_the_metric_that_ranks_success_chosen_without_the_held_o
     # its middle two are within 10 points (0.043 off); weak's run 0.95 to 0.05 by 0.18 (mean 0.5): its middle two
     # are 0.108 off. 2 of 12
     assert res["headline"]["lodo_within_10_no_gap"] == pytest.approx(2 / 12)
+    # the held-out predictions keep each policy's order (weak's refused d5 left out)
+    assert res["headline"]["lodo_rank_within"] == pytest.approx({"strong": 1.0, "weak": 1.0})
 
 
 def test_a_prediction_says_whether_its_line_was_shown_to_rank_that_policys_looks():

@@ -381,6 +381,19 @@ def no_gap_baseline(pairs: list[dict]) -> float | None:
     return float(np.average([h for h, _ in shares], weights=[k for _, k in shares])) if shares else None
 
 
+def held_out_ranks(pairs: list[dict], predictions: list[dict]) -> dict:
+    """Each policy's Spearman rho between its held-out predictions (the leave-one-domain-out loop's) and its
+    measured successes, +1 at best; None where it has no order to rank (has_order) or fewer than 3 predictions
+    were made. A harsher rank test than the headline's own order (spearman_within, which no calibration changes):
+    each prediction comes from its own fold's line, and folds may pick different metrics."""
+    out = {}
+    for pol in sorted({p["policy"] for p in pairs}):
+        made = [q for q in predictions if q["policy"] == pol and q["predicted"] is not None]
+        ok = has_order([p for p in pairs if p["policy"] == pol]) and len(made) >= 3
+        out[pol] = _num(spearman([q["predicted"] for q in made], [q["measured"] for q in made])) if ok else None
+    return out
+
+
 def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
              fixed: str | None = None) -> tuple[dict, dict, dict]:
     """(the headline's figures, its metric under ``metric``; the leave-one-domain-out picks and predictions;
@@ -415,6 +428,7 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
                    lodo_within_10_no_gap=no_gap_baseline(pairs),
                    lodo_refused=int(len(hits) - len(made)),
                    lodo_within_10_of_predicted=float(np.mean(made)) if made else None,
+                   lodo_rank_within=held_out_ranks(pairs, lodo["predictions"]),
                    fixed_in_advance=fixed is not None)
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
