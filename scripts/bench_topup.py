@@ -47,7 +47,9 @@ def topped_up(out: Path, bundle: Path, pairs: list[dict], episodes: int) -> tupl
     for p in sorted(pairs, key=lambda p: (p["domain"] == "ray_traced", p["domain"])):
         f = out / "topup" / f"{bundle.name}__{p['domain']}.json"
         if not f.exists():  # s2r eval writes its report atomically: a file there is a finished domain
-            subprocess.run([sys.executable, "-m", "s2r", "eval", "--policy", str(bundle), "--profile", p["domain"],
+            # the domain as the table ran it: a domain file's name is no profile (pairs before domain_source: a name)
+            profile = p.get("domain_source", p["domain"])
+            subprocess.run([sys.executable, "-m", "s2r", "eval", "--policy", str(bundle), "--profile", profile,
                             "--episodes", str(episodes), "--seed", str(SEEDS.test.start + first), "--out", str(f)],
                            check=True, cwd=ROOT)
             ran += 1

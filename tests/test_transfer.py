@@ -2,11 +2,12 @@
 
 import json
 import shutil
+import sys
 
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import ROOT, run_cli
 from s2r.gap.calibration import fit, leave_one_domain_out, predict, summarize
 
 
@@ -273,6 +274,14 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     topic = json.loads((tmp_path / "rep" / "report.json").read_text())["files"][0]["topics"][0]
     pred = topic["prediction"]
     assert pred["predicted_success"] is not None or "outside the calibrated range" in pred["note"]
+    # scripts/bench_topup.py tops a pair up in the domain the table ran: a domain file by its path (its name is no
+    # profile), on the seeds after the pair's own
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench_topup import topped_up
+
+    mine = [p for p in json.loads((out / "transfer.json").read_text())["pairs"] if p["domain"] == "mine"]
+    done, ran = topped_up(out, pol, mine, 1)
+    assert ran == 1 and done["mine"]["episodes"] == 1 and done["mine"]["seed"] == mine[0]["seed"] + mine[0]["episodes"]
     if pred["predicted_success"] is not None:  # the report says how the line that made it fared
         md = (tmp_path / "rep" / "report.md").read_text()
         assert pred["validation"] and ("calibration domains" in md or "the pooled line over" in md)
