@@ -22,21 +22,20 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import spearmanr
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from s2r.config import SEEDS  # noqa: E402
-from s2r.gap.validation import rank_ceiling  # noqa: E402
+from s2r.gap.validation import rank_ceiling, spearman  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from s2r.transfer import _fmt  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
 
 def _rho(x, y) -> float | None:
-    r = spearmanr(x, y)[0]
-    return None if np.isnan(r) else float(r)  # one value everywhere: no order
+    r = spearman(x, y)  # the verdict's own rho
+    return None if np.isnan(r) else r  # one value everywhere: no order
 
 
 def topped_up(out: Path, bundle: Path, pairs: list[dict], episodes: int) -> tuple[dict, int]:

@@ -274,6 +274,9 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     topic = json.loads((tmp_path / "rep" / "report.json").read_text())["files"][0]["topics"][0]
     pred = topic["prediction"]
     assert pred["predicted_success"] is not None or "outside the calibrated range" in pred["note"]
+    if pred["predicted_success"] is not None:  # the report says how the line that made it fared
+        md = (tmp_path / "rep" / "report.md").read_text()
+        assert pred["validation"] and ("calibration domains" in md or "the pooled line over" in md)
     # scripts/bench_topup.py tops a pair up in the domain the table ran: a domain file by its path (its name is no
     # profile), on the seeds after the pair's own
     sys.path.insert(0, str(ROOT / "scripts"))
@@ -282,9 +285,6 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     mine = [p for p in json.loads((out / "transfer.json").read_text())["pairs"] if p["domain"] == "mine"]
     done, ran = topped_up(out, pol, mine, 1)
     assert ran == 1 and done["mine"]["episodes"] == 1 and done["mine"]["seed"] == mine[0]["seed"] + mine[0]["episodes"]
-    if pred["predicted_success"] is not None:  # the report says how the line that made it fared
-        md = (tmp_path / "rep" / "report.md").read_text()
-        assert pred["validation"] and ("calibration domains" in md or "the pooled line over" in md)
 
 
 def test_transfer_refuses_bad_input_in_one_line(bundle, tmp_path):

@@ -494,5 +494,5 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 
 __all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
            "add_derived", "check_headline", "choose", "envelope", "fit", "gap_values", "has_order",
-           "leave_one_domain_out", "metric_scores", "no_gap_baseline", "policy_ceiling", "predict", "predicted_success",
-           "rank_ceilings", "rank_score", "summarize"]
+           "held_out_ranks", "leave_one_domain_out", "metric_scores", "no_gap_baseline", "policy_ceiling", "predict",
+           "predicted_success", "rank_ceilings", "rank_score", "summarize"]
