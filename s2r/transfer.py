@@ -58,7 +58,9 @@ class TransferConfig:
     headline: Optional[str] = None
     """a headline metric fixed in advance (one of s2r.gap.calibration.METRICS, chosen on earlier tables): every
     leave-one-domain-out fold calibrates it instead of choosing one, so the verdict tests that choice on new
-    policies or domains. Default: chosen fold by fold on this table"""
+    policies or domains; or ``phase_mix_per_policy`` (s2r.gap.calibration.PER_POLICY): the graded misses with the
+    approach's share chosen per policy, fold by fold, and each bundle calibrated on its own share. Default: chosen
+    fold by fold on this table"""
 
 
 def _names(policies: list[Path]) -> list[str]:
@@ -253,6 +255,8 @@ def verdict_lines(result: dict) -> list[str]:
 
     h = result["headline"]
     fixed = " (fixed in advance)" if h.get("fixed_in_advance") else ""
+    if h.get("mix_per_policy"):  # the PER_POLICY headline: each policy's approach share
+        fixed += f" with the approach's share k/7 per policy {h['mix_per_policy']}"
     lines = [f"{len(result['pairs'])} pairs; headline {h['metric']}{fixed}: Pearson r {h['pearson']}, Spearman within "
              f"{h['spearman_within']}, MMRV {h['mmrv']} per domain (SimplerEnv's) / {h['mmrv_pooled']} pooled, "
              f"leave-one-domain-out within 10 points {h['lodo_within_10']} ({h.get('lodo_refused')} refused as "

@@ -283,3 +283,69 @@ def test_test_time_augmentation_views_and_misses_by_hand():
     assert open_loop_agreement(policy, logged, scale, tcp_quat=quat)["tta_pad_miss_fraction"] is None
     assert gap_values(dict(open_loop_error=dict(late_pad_miss_fraction=0.4, early_pad_miss_fraction=0.6)))[
         "weighted_tta_pad_miss_0.5"] is None  # a replay with --no-tta
+
+
+def _phase_pairs(policy: str, success, late, early, close=0.0) -> list[dict]:
+    """One policy's pairs over domains d0.. with the three parts of the phase mix in their gap (and the metrics
+    derived from them, as summarize adds them)."""
+    from s2r.gap.calibration import add_derived
+
+    return [dict(policy=policy, domain=f"d{i}", success_rate=s, episodes=100, gap=add_derived(dict(
+                 late_tta_graded_pad_miss=lt, early_tta_graded_pad_miss=e, tta_premature_close_fraction=close)))
+            for i, (s, lt, e) in enumerate(zip(success, late, early))]
+
+
+def test_the_phase_mix_by_hand_and_each_policys_share_chosen_by_its_own_order():
+    """phase_mix_k = ((7 - k) late + k early) / 5 + 2 close (k = 2 is graded_0.4_close_2.0); choose_mix: the k whose
+    mix ranks the policy's domains best, ties to the nearer 2, and 2 where the successes have no order."""
+    from s2r.gap.calibration import PER_POLICY, add_derived, check_headline, choose_mix
+
+    g = add_derived(dict(late_tta_graded_pad_miss=0.5, early_tta_graded_pad_miss=0.3, tta_premature_close_fraction=0.1))
+    assert g["phase_mix_2"] == pytest.approx(0.5 + 0.4 * 0.3 + 0.2) == pytest.approx(g["graded_0.4_close_2.0"])
+    assert g["phase_mix_0"] == pytest.approx(1.4 * 0.5 + 0.2) and g["phase_mix_7"] == pytest.approx(1.4 * 0.3 + 0.2)
+    success = [0.9, 0.7, 0.5, 0.3, 0.1]
+    # the approach orders the domains and the late phase runs against it: only k = 7 (early alone) ranks at -1;
+    # for k <= 6 the first two domains swap, (7 - k) * (0.1 - 0.9) + k * 0.1 < 0
+    approach = _phase_pairs("a", success, late=[0.9, 0.1, 0.8, 0.2, 0.5], early=[0.1, 0.2, 0.3, 0.4, 0.5])
+    assert choose_mix(approach) == 7
+    # both phases in the same order: every k ranks at -1, so the tie goes to the common share
+    assert choose_mix(_phase_pairs("b", success, late=[0.1, 0.2, 0.3, 0.4, 0.5], early=[0.2, 0.3, 0.4, 0.5, 0.6])) == 2
+    # every episode failed everywhere: no order, the common share
+    assert choose_mix(_phase_pairs("c", [0.0] * 5, late=[0.5, 0.1, 0.4, 0.2, 0.3], early=[0.1] * 5)) == 2
+    check_headline(PER_POLICY)  # a headline fixed in advance like any metric
+    with pytest.raises(ValueError, match="phase_mix_per_policy"):
+        check_headline("phase_mix_per_polcy")
+
+
+def test_the_per_policy_headline_matches_each_mix_to_the_common_scale_and_calibrates_on_it():
+    """summarize(headline=PER_POLICY): each policy's share is the one most of its folds pick; its PER_POLICY value is
+    its mix mapped affinely onto the common mix's mean and sd over its own pairs (so its order is the mix's and its
+    level the common one's); its calibration is fitted on its mix, which a replay computes from a log's gap."""
+    from s2r.gap.calibration import PER_POLICY, predicted_success, summarize
+
+    success = [0.9, 0.8, 0.6, 0.5, 0.3, 0.2]
+    pairs = (_phase_pairs("early", success, late=[0.9, 0.1, 0.8, 0.2, 0.7, 0.3], early=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
+             + _phase_pairs("late", [s - 0.1 for s in success], late=[0.2, 0.3, 0.4, 0.5, 0.6, 0.7],
+                            early=[0.3, 0.35, 0.3, 0.35, 0.3, 0.35]))
+    res = summarize(pairs, headline=PER_POLICY)
+    h = res["headline"]
+    assert h["metric"] == PER_POLICY and h["fixed_in_advance"]
+    assert h["mix_per_policy"] == {"early": 7, "late": 2}
+    assert h["spearman_within"] == {"early": pytest.approx(-1.0), "late": pytest.approx(-1.0)}
+    early = [p for p in res["pairs"] if p["policy"] == "early"]
+    matched = np.array([p["gap"][PER_POLICY] for p in early])
+    common = np.array([p["gap"]["phase_mix_2"] for p in early])
+    # the early phase's values, on the common mix's mean and sd: 0.1..0.6 in steps of 0.1 -> z-scores of a ramp
+    ramp = (np.arange(6) - 2.5) / np.arange(6).std()
+    assert matched == pytest.approx(common.mean() + common.std() * ramp)
+    late = [p for p in res["pairs"] if p["policy"] == "late"]
+    assert [p["gap"][PER_POLICY] for p in late] == pytest.approx([p["gap"]["phase_mix_2"] for p in late])
+    cal = res["calibrations"]["early"]
+    assert cal["metric"] == "phase_mix_7" and cal["pooled"]["metric"] == "phase_mix_7"
+    assert res["pooled_calibration"]["metric"] == "phase_mix_2"
+    assert cal["validation"]["spearman"] == pytest.approx(-1.0) and cal["validation"]["ranks"]
+    # a log's gap section, as a replay reports it: the calibration reads its own mix from it
+    out = predicted_success(cal, {"open_loop_error": dict(late_tta_graded_pad_miss=0.5, early_tta_graded_pad_miss=0.35,
+                                                          tta_premature_close_fraction=0.0)})
+    x = 7 * 0.35 / 5
+    assert out["predicted_success"] == pytest.approx(cal["intercept"] + cal["slope"] * x)

@@ -277,6 +277,16 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     if pred["predicted_success"] is not None:  # the report says how the line that made it fared
         md = (tmp_path / "rep" / "report.md").read_text()
         assert pred["validation"] and ("calibration domains" in md or "the pooled line over" in md)
+    # the headline that chooses each policy's approach share, fixed in advance: the same pairs, nothing rerun
+    r = run_cli(*args, "--headline", "phase_mix_per_policy", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    mixed = json.loads((out / "transfer.json").read_text())
+    assert mixed["headline"]["metric"] == "phase_mix_per_policy"
+    assert mixed["headline"]["mix_per_policy"] == {"policy": 2}
+    assert all(p["gap"]["phase_mix_per_policy"] == p["gap"]["phase_mix_2"] for p in mixed["pairs"])  # no order: k 2
+    # (a calibration on the mix needs its spread: this tiny bundle's misses are alike in all three looks)
+    assert mixed["calibrations"]["policy"] is None or mixed["calibrations"]["policy"]["metric"] == "phase_mix_2"
+    assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
     # scripts/bench_topup.py tops a pair up in the domain the table ran: a domain file by its path (its name is no
     # profile), on the seeds after the pair's own
     sys.path.insert(0, str(ROOT / "scripts"))

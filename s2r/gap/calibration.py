@@ -73,6 +73,22 @@ CLOSE_WEIGHTS = (1.0, 2.0, 4.0)
 Tables R and S chose, beside the gripper closes on air that no later look undoes. Tried on those two tables' dumps
 only, so it joins the candidates to be tested on the next table's protocol (docs/decisions.md, 2026-12-22)"""
 
+PHASE_MIX = tuple(range(8))
+"""``phase_mix_<k>`` = ((7 - k) * late_tta_graded_pad_miss + k * early_tta_graded_pad_miss) / 5 + 2 *
+tta_premature_close_fraction: the graded misses with the approach's share k/7 (k = 2 is ``graded_0.4_close_2.0``).
+Which phase a look's errors cost depends on the policy: the light clones fail in the approach, the full ones at the
+close, and one fixed share misorders the looks of one or the other (docs/decisions.md, 2026-12-22 early afternoon).
+Not among METRICS: the PER_POLICY headline chooses k per policy"""
+
+PHASE_MIX_COMMON = 2
+"""the share of a policy with no order to choose one by (has_order), and the one ties go nearer to"""
+
+PER_POLICY = "phase_mix_per_policy"
+"""the headline that chooses each policy's approach share (PHASE_MIX) by its own rho over its other looks, fold by
+fold (leave_one_domain_out_per_policy). Its value in a pair's gap is the policy's mix matched (an affine map) to the
+common mix's mean and sd over that policy's own pairs: the order within a policy and its own line are the mix's,
+and the figures across policies (Pearson pooled, MMRV) compare every policy on the common mix's scale"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
            "slide_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction",
@@ -139,7 +155,15 @@ def add_derived(values: dict) -> dict:
     for w in CLOSE_WEIGHTS:
         values.setdefault(f"graded_0.4_close_{w}", None if graded is None or closes is None else
                           float(graded + w * closes))
+    late, early = values.get("late_tta_graded_pad_miss"), values.get("early_tta_graded_pad_miss")
+    for k in PHASE_MIX:
+        values.setdefault(mix_name(k), None if late is None or early is None or closes is None else
+                          float(((7 - k) * late + k * early) / 5 + 2 * closes))
     return values
+
+
+def mix_name(k: int) -> str:
+    return f"phase_mix_{k}"
 
 
 def predicted_success(calibration: dict | None, gap: dict) -> dict:
@@ -302,13 +326,64 @@ def leave_one_domain_out(pairs: list[dict], metrics=METRICS) -> dict:
         train = [p for p in pairs if p["domain"] != dom]
         m = picks[dom] = choose(train, metrics)
         pooled = fit(train, m)
-        for p in (q for q in pairs if q["domain"] == dom):
-            cal = _with_pooled(fit([q for q in train if q["policy"] == p["policy"]], m), pooled)
-            pr = predict(cal, p["gap"].get(m)) if cal else dict(predicted_success=None, note="too few pairs")
-            hit = pr["predicted_success"] is not None and abs(pr["predicted_success"] - p["success_rate"]) <= 0.10
-            preds.append(dict(policy=p["policy"], domain=dom, metric=m, measured=p["success_rate"],
-                              predicted=pr["predicted_success"], within_10=bool(hit), note=pr.get("note")))
+        preds += [_held_out(p, train, m, pooled) for p in pairs if p["domain"] == dom]
     return dict(picks=picks, predictions=preds)
+
+
+def _held_out(p: dict, train: list[dict], metric: str, pooled: dict | None) -> dict:
+    """One held-out pair predicted by its policy's line on ``train`` (the pooled line nested), on ``metric``."""
+    cal = _with_pooled(fit([q for q in train if q["policy"] == p["policy"]], metric), pooled)
+    pr = predict(cal, p["gap"].get(metric)) if cal else dict(predicted_success=None, note="too few pairs")
+    hit = pr["predicted_success"] is not None and abs(pr["predicted_success"] - p["success_rate"]) <= 0.10
+    return dict(policy=p["policy"], domain=p["domain"], metric=metric, measured=p["success_rate"],
+                predicted=pr["predicted_success"], within_10=bool(hit), note=pr.get("note"))
+
+
+def choose_mix(pairs: list[dict]) -> int:
+    """One policy's approach share (PHASE_MIX): the k whose mix has the lowest Spearman rho over these pairs of it,
+    ties to the nearer PHASE_MIX_COMMON; that one where its successes have no order (has_order)."""
+    if not has_order(pairs):
+        return PHASE_MIX_COMMON
+
+    def rho(k: int) -> float:
+        x, y, _ = _xy(pairs, mix_name(k))
+        r = spearman(x, y) if len(x) > 2 else np.nan
+        return round(float(r), 9) if np.isfinite(r) else 1.0  # rounded: a tie in float noise is a tie
+
+    return min(PHASE_MIX, key=lambda k: (rho(k), abs(k - PHASE_MIX_COMMON)))
+
+
+def leave_one_domain_out_per_policy(pairs: list[dict]) -> dict:
+    """The PER_POLICY loop: each domain held out in turn, each policy's share chosen on its own other pairs
+    (choose_mix) and its line (with the pooled line on that mix nested) fitted there. Returns the picks ({domain:
+    {policy: k}}), each pair's prediction, and each policy's share (``mixes``: the one picked in most of its folds,
+    ties to the nearer PHASE_MIX_COMMON)."""
+    picks, preds = {}, []
+    for dom in sorted({p["domain"] for p in pairs}):
+        train = [p for p in pairs if p["domain"] != dom]
+        picks[dom] = {}
+        for p in (q for q in pairs if q["domain"] == dom):
+            k = picks[dom][p["policy"]] = choose_mix([q for q in train if q["policy"] == p["policy"]])
+            preds.append(_held_out(p, train, mix_name(k), fit(train, mix_name(k))))
+    mixes = {}
+    for pol in sorted({p["policy"] for p in pairs}):
+        counts = Counter(f[pol] for f in picks.values() if pol in f)
+        mixes[pol] = min(counts, key=lambda k: (-counts[k], abs(k - PHASE_MIX_COMMON)))
+    return dict(picks=picks, predictions=preds, mixes=mixes)
+
+
+def add_matched(pairs: list[dict], mixes: dict) -> None:
+    """Each pair's PER_POLICY value, in place: its policy's mix (``mixes``) mapped affinely onto the common mix's
+    mean and sd over that policy's pairs (the common mix itself where the policy's mix has no spread)."""
+    common = mix_name(PHASE_MIX_COMMON)
+    for pol, k in mixes.items():
+        mine = [p for p in pairs if p["policy"] == pol and p["gap"].get(mix_name(k)) is not None
+                and p["gap"].get(common) is not None]
+        a = np.array([p["gap"][mix_name(k)] for p in mine], float)
+        c = np.array([p["gap"][common] for p in mine], float)
+        matched = (a - a.mean()) / a.std() * c.std() + c.mean() if len(a) and a.std() > 0 else c
+        for p, v in zip(mine, matched):
+            p["gap"][PER_POLICY] = float(v)
 
 
 def _with_pooled(own: dict | None, pooled: dict | None) -> dict | None:
@@ -360,12 +435,13 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 
 def check_headline(headline: str | None, metrics=METRICS) -> None:
     """A headline fixed in advance must be one of the candidates: a ValueError that names them otherwise."""
-    if headline is not None and headline not in metrics:
+    if headline is not None and headline != PER_POLICY and headline not in metrics:
         import difflib
 
         near = difflib.get_close_matches(headline, metrics, n=3)
         raise ValueError(f"headline {headline!r} is not a gap metric; give one of the {len(metrics)} in "
-                         f"s2r.gap.calibration.METRICS" + (f" (nearest: {', '.join(near)})" if near else ""))
+                         f"s2r.gap.calibration.METRICS or {PER_POLICY}"
+                         + (f" (nearest: {', '.join(near)})" if near else ""))
 
 
 def no_gap_baseline(pairs: list[dict]) -> float | None:
@@ -403,17 +479,26 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
     check_headline(fixed, metrics)
     ceilings = rank_ceilings(pairs) if ceilings is None else ceilings
     scores = {m: metric_scores(pairs, m) for m in metrics}
-    lodo = (leave_one_domain_out(pairs, metrics if fixed is None else (fixed,))
-            if len({p["domain"] for p in pairs}) > 1 else dict(picks={}, predictions=[]))
-    counts = Counter(lodo["picks"].values())
-    # the metric picked in most folds; a tie between folds' picks goes to the better rank on the whole table
-    top = [m for m, c in counts.items() if c == max(counts.values())] if counts else list(metrics)
-    headline = min(top, key=lambda m: rank_score(scores[m]))
+    policies = sorted({p["policy"] for p in pairs})
+    if fixed == PER_POLICY:
+        lodo, metric_of = _per_policy_headline(pairs, scores)
+        headline, common = PER_POLICY, mix_name(PHASE_MIX_COMMON)
+    else:
+        lodo = (leave_one_domain_out(pairs, metrics if fixed is None else (fixed,))
+                if len({p["domain"] for p in pairs}) > 1 else dict(picks={}, predictions=[]))
+        counts = Counter(lodo["picks"].values())
+        # the metric picked in most folds; a tie between folds' picks goes to the better rank on the whole table
+        top = [m for m, c in counts.items() if c == max(counts.values())] if counts else list(metrics)
+        headline = common = min(top, key=lambda m: rank_score(scores[m]))
+        metric_of = {pol: headline for pol in policies}
     hits = [p["within_10"] for p in lodo["predictions"]]
-    pooled = _with_validation(fit(pairs, headline), scores[headline], lodo["predictions"], None)
-    cals = {pol: _with_pooled(_with_validation(fit([p for p in pairs if p["policy"] == pol], headline),
-                                               scores[headline], lodo["predictions"], pol, ceilings[pol]), pooled)
-            for pol in sorted({p["policy"] for p in pairs})}
+    pooled_on = {m: _with_validation(fit(pairs, m), scores[m], lodo["predictions"], None)
+                 for m in {common, *metric_of.values()}}
+    pooled = pooled_on[common]
+    cals = {pol: _with_pooled(_with_validation(fit([p for p in pairs if p["policy"] == pol], metric_of[pol]),
+                                               scores[metric_of[pol]], lodo["predictions"], pol, ceilings[pol]),
+                              pooled_on[metric_of[pol]])
+            for pol in policies}
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
     # lodo_within_10; how many there were, and how the predictions that were made fared, beside it
@@ -429,8 +514,20 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
                    lodo_refused=int(len(hits) - len(made)),
                    lodo_within_10_of_predicted=float(np.mean(made)) if made else None,
                    lodo_rank_within=held_out_ranks(pairs, lodo["predictions"]),
-                   fixed_in_advance=fixed is not None)
+                   fixed_in_advance=fixed is not None, **({"mix_per_policy": lodo["mixes"]} if "mixes" in lodo else {}))
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
+
+
+def _per_policy_headline(pairs: list[dict], scores: dict) -> tuple[dict, dict]:
+    """The PER_POLICY loop on these pairs ({"mixes": each policy's share} with its picks and predictions), each
+    pair's PER_POLICY value added (add_matched), and {policy: its mix's metric}; ``scores`` gains PER_POLICY's and
+    every mix's."""
+    policies = sorted({p["policy"] for p in pairs})
+    lodo = (leave_one_domain_out_per_policy(pairs) if len({p["domain"] for p in pairs}) > 1 else
+            dict(picks={}, predictions=[], mixes={pol: PHASE_MIX_COMMON for pol in policies}))
+    add_matched(pairs, lodo["mixes"])
+    scores.update({m: metric_scores(pairs, m) for m in (*map(mix_name, PHASE_MIX), PER_POLICY)})
+    return lodo, {pol: mix_name(k) for pol, k in lodo["mixes"].items()}
 
 
 def summarize(pairs: list[dict], metrics=METRICS, headline: str | None = None) -> dict:
@@ -467,7 +564,9 @@ def held_out_policies(pairs: list[dict], held, metrics=METRICS, headline: str | 
         add_derived(p["gap"])
     rest = [p for p in pairs if p["policy"] not in held]
     figures, _, cal = _verdict(rest, metrics, fixed=headline)  # the headline and its pooled line alone
-    metric, pooled = figures["metric"], cal["pooled"]
+    # the pooled line's metric: the headline's, or with PER_POLICY the common mix, which a new policy borrows
+    pooled = cal["pooled"]
+    metric = pooled["metric"] if pooled else figures["metric"]
     out = {}
     for pol in held:
         x, y, keep = _xy([p for p in pairs if p["policy"] == pol], metric)
@@ -493,6 +592,7 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 
 
 __all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
-           "add_derived", "check_headline", "choose", "envelope", "fit", "gap_values", "has_order",
-           "held_out_ranks", "leave_one_domain_out", "metric_scores", "no_gap_baseline", "policy_ceiling", "predict",
-           "predicted_success", "rank_ceilings", "rank_score", "summarize"]
+           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "add_derived", "add_matched", "check_headline", "choose",
+           "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
+           "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "no_gap_baseline", "policy_ceiling",
+           "predict", "predicted_success", "rank_ceilings", "rank_score", "summarize"]
