@@ -230,9 +230,11 @@ def run(cfg: TransferConfig) -> dict:
 
 def _write_calibrations(cfg: TransferConfig, names: list[str], result: dict) -> None:
     for policy, name in zip(cfg.policies, names):
-        cal = result["calibrations"].get(name)
+        cal, path = result["calibrations"].get(name), Path(policy) / "calibration.json"
         if cal is not None:
-            write_json(Path(policy) / "calibration.json", cal)
+            write_json(path, cal)
+        elif path.exists():  # said, not removed: it is the verdict of the table it was fitted on
+            print(f"{name}: too few usable pairs here for a calibration; {path} is an earlier table's, left as it was")
 
 
 def _table(pairs: list[dict], result: dict) -> str:

@@ -286,6 +286,8 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     assert all(p["gap"]["phase_mix_per_policy"] == p["gap"]["phase_mix_2"] for p in mixed["pairs"])  # no order: k 2
     # (a calibration on the mix needs its spread: this tiny bundle's misses are alike in all three looks)
     assert mixed["calibrations"]["policy"] is None or mixed["calibrations"]["policy"]["metric"] == "phase_mix_2"
+    if mixed["calibrations"]["policy"] is None:  # the earlier table's calibration is kept, and the run says so
+        assert "left as it was" in r.stdout and json.loads((pol / "calibration.json").read_text()) == cal
     assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
     # scripts/bench_topup.py tops a pair up in the domain the table ran: a domain file by its path (its name is no
     # profile), on the seeds after the pair's own
