@@ -27,7 +27,8 @@ def main() -> None:
     ap.add_argument("--table", type=Path, required=True, help="a results/transfer_*.json (its pairs)")
     ap.add_argument("--policy", required=True, help="the bundle's name in the table")
     ap.add_argument("--bundle", type=Path, required=True, help="the bundle folder to write calibration.json into")
-    ap.add_argument("--headline", help="a headline fixed in advance, as `s2r transfer --headline` (default: the loop's)")
+    ap.add_argument("--headline",
+                    help="a headline fixed in advance, as `s2r transfer --headline` (default: the loop's)")
     a = ap.parse_args()
     pairs = json.loads(a.table.read_text())["pairs"]
     names = sorted({p["policy"] for p in pairs})

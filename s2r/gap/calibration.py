@@ -6,7 +6,8 @@ good one correlates negatively with success. The headline is chosen inside the l
 domain, the metric that ranks best (``rank_score``: Pearson r pooled, Spearman rho within each policy, MMRV) on the
 *other* domains is picked and calibrated there, and predicts that domain's pairs; the headline is the metric picked
 in most folds. So the figures quoted for it (Pearson, MMRV on all pairs; the leave-one-out hits) were never used to
-pick it fold by fold.
+pick it fold by fold. A headline may instead be fixed in advance: one metric, or PER_POLICY, a family whose member
+(the approach phase's share of the misses) each fold picks per policy on that policy's other domains.
 
 Calibration: success ~ a + b * gap, least squares, clipped to [0, 1]; the interval is the line's 95% prediction
 interval, 1.96 residual standard deviations widened by the gap's distance from the calibrated gaps' mean (a point
@@ -133,8 +134,8 @@ def gap_values(gap: dict) -> dict:
 def add_derived(values: dict) -> dict:
     """``values`` with the metrics derived from others added where missing (pairs written before they existed):
     its LOG_SCALE metrics' log10, the weighted misses (EARLY_WEIGHTS), the robust ones among them, the turned
-    decisions beside the late pad misses (LATE_WEIGHTS) and the premature closes beside the graded ones
-    (CLOSE_WEIGHTS)."""
+    decisions beside the late pad misses (LATE_WEIGHTS), the premature closes beside the graded ones
+    (CLOSE_WEIGHTS) and the phase mixes (PHASE_MIX)."""
     for m in LOG_SCALE:
         x = values.get(m)
         values.setdefault(f"log_{m}", float(np.log10(x)) if x is not None and x > 0 else None)
