@@ -365,3 +365,30 @@ def test_the_premature_closes_beside_the_graded_misses_are_derived_per_weight():
     assert v["graded_0.4_close_2.0"] == pytest.approx(0.3 + 0.4 * 0.5 + 2 * 0.05)
     no_closes = add_derived(dict(late_tta_graded_pad_miss=0.3, early_tta_graded_pad_miss=0.5))
     assert no_closes["graded_0.4_close_1.0"] is None  # a replay without TTA
+
+
+def test_recalibrate_refits_a_bundle_from_a_committed_table_with_a_headline_fixed_in_advance(tmp_path):
+    """scripts/recalibrate.py: a table's pairs, the verdict with --headline, the bundle's calibration.json; a bad
+    headline or policy in one line, exit 2."""
+    import subprocess
+
+    success = [0.9, 0.8, 0.6, 0.5, 0.3, 0.2]
+    late, early = [0.9, 0.1, 0.8, 0.2, 0.7, 0.3], [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]  # the approach orders success
+    pairs = [dict(policy="a", domain=f"d{i}", success_rate=s, episodes=100,
+                  gap=dict(late_tta_graded_pad_miss=lt, early_tta_graded_pad_miss=e, tta_premature_close_fraction=0.0))
+             for i, (s, lt, e) in enumerate(zip(success, late, early))]
+    table = tmp_path / "table.json"
+    table.write_text(json.dumps(dict(pairs=pairs)))
+
+    def recal(*args):
+        return subprocess.run([sys.executable, str(ROOT / "scripts" / "recalibrate.py"), "--table", str(table),
+                               "--bundle", str(tmp_path), *args], capture_output=True, text=True, timeout=120)
+
+    r = recal("--policy", "a", "--headline", "phase_mix_per_policy")
+    assert r.returncode == 0, r.stderr
+    cal = json.loads((tmp_path / "calibration.json").read_text())
+    assert cal["metric"] == "phase_mix_7" and cal["validation"]["spearman"] == pytest.approx(-1.0)
+    for args, match in ((["--policy", "a", "--headline", "nosuch"], "--headline"), (["--policy", "b"], "'b'")):
+        r = recal(*args)
+        lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and match in lines[0], r.stderr
