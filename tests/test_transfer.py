@@ -99,6 +99,10 @@ def test_a_log_without_commanded_actions_is_predicted_from_the_label_free_fallba
     no_joints = predicted_success(dict(cal, metric="weighted_pad_miss_0.2"), dict(frechet=2.0, open_loop_error=dict(
         mean=0.065, late_miss_fraction=0.2, early_miss_fraction=0.5, pad_miss_fraction=None)))
     assert no_joints["metric"] == "frechet" and "the commanded actions and the joint states" in no_joints["note"]
+    # so do the headlines built on the pad misses whose names do not say so: the close family, the phase mixes
+    for metric in ("graded_0.4_close_1.0", "phase_mix_5"):
+        note = predicted_success(dict(cal, metric=metric), dict(frechet=2.0, open_loop_error=dict(mean=0.065)))["note"]
+        assert "the commanded actions and the joint states" in note
 
 
 def test_the_fallback_refuses_a_log_that_another_label_free_metric_shows_unlike_every_domain():

@@ -177,12 +177,18 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
     values = gap_values(gap)
     fb = calibration.get("fallback")
     if values.get(calibration["metric"]) is None and fb is not None:
-        needs = "the commanded actions" + (" and the joint states" if "pad_" in calibration["metric"] else "")
+        needs = "the commanded actions" + (" and the joint states" if needs_joint_states(calibration["metric"]) else "")
         why = (f"no {calibration['metric']} for this log (it needs {needs}): predicted from "
                f"{fb['metric']}, the best metric without them")
         out = _outside_envelope(fb, values) or _validated(fb, predict(fb, values.get(fb["metric"])))
         return dict(out, note=why + (f"; {out['note']}" if out.get("note") else ""))
     return _validated(calibration, predict(calibration, values.get(calibration["metric"])))
+
+
+def needs_joint_states(metric: str) -> bool:
+    """Whether a metric counts misses on the gripper's axes, which the log's joint states give (the pad misses and
+    everything built on them: the graded misses, the close family, the phase mixes)."""
+    return "pad_" in metric or metric.startswith(("graded_", "phase_mix_"))
 
 
 def _validated(cal: dict, out: dict) -> dict:
@@ -595,5 +601,6 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 __all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
            "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "add_derived", "add_matched", "check_headline", "choose",
            "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
-           "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "no_gap_baseline", "policy_ceiling",
+           "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "needs_joint_states", "no_gap_baseline",
+           "policy_ceiling",
            "predict", "predicted_success", "rank_ceilings", "rank_score", "summarize"]
