@@ -368,10 +368,12 @@ def leave_one_domain_out_per_policy(pairs: list[dict]) -> dict:
     picks, preds = {}, []
     for dom in sorted({p["domain"] for p in pairs}):
         train = [p for p in pairs if p["domain"] != dom]
-        picks[dom] = {}
+        picks[dom], pooled = {}, {}  # the fold's pooled line on each share its policies pick, fitted once
         for p in (q for q in pairs if q["domain"] == dom):
             k = picks[dom][p["policy"]] = choose_mix([q for q in train if q["policy"] == p["policy"]])
-            preds.append(_held_out(p, train, mix_name(k), fit(train, mix_name(k))))
+            if k not in pooled:
+                pooled[k] = fit(train, mix_name(k))
+            preds.append(_held_out(p, train, mix_name(k), pooled[k]))
     mixes = {}
     for pol in sorted({p["policy"] for p in pairs}):
         counts = Counter(f[pol] for f in picks.values() if pol in f)
