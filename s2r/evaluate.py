@@ -159,10 +159,13 @@ def run(cfg: EvalConfig) -> dict:
         check_ray()
         if cfg.video is not None:
             raise UserError("--video films in this process; drop --ray or --video")
+    if cfg.episodes < 1 or cfg.num_envs < 1:
+        raise UserError(f"--episodes {cfg.episodes} / --num-envs {cfg.num_envs}: need at least one of each")
     torch.set_num_threads(cfg.torch_threads)
     policy, env, source = _policy_and_env(cfg)
     env.profile = cfg.profile or env.profile
     env.reward_mode = cfg.reward_mode or env.reward_mode
+    _check_profile(env)
     if cfg.ray:
         from s2r.ray_eval import evaluate_on_ray
 
@@ -176,6 +179,17 @@ def run(cfg: EvalConfig) -> dict:
           f"(95% interval {lo:.1%} - {hi:.1%}) on seeds {cfg.seed} - {cfg.seed + cfg.episodes - 1}")
     return dict(out=str(cfg.out), success_rate=out["success_rate"], success_ci95=[lo, hi],
                 mean_return=out["mean_return"])
+
+
+def _check_profile(env) -> None:
+    """A bad --profile (or domain file) as one line before any worker starts, as every other command does."""
+    from s2r.errors import UserError
+    from s2r.randomizers import ProfileError, load_profile
+
+    try:
+        load_profile(env.profile, axes=env.axes)
+    except ProfileError as e:
+        raise UserError(f"--profile {env.profile}: {e}") from None
 
 
 def _local_rollouts(cfg: EvalConfig, policy, env) -> dict:

@@ -205,3 +205,13 @@ def test_broken_bundles_are_refused_in_one_line(bundle, tmp_path):
     r = run_cli("eval", "--policy", str(tmp_path / "tampered"), "--episodes", "1", "--out", str(tmp_path / "x.json"))
     lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARN" not in ln]
     assert r.returncode == 2 and len(lines) == 1 and "checksum mismatch" in lines[0]
+
+
+@pytest.mark.parametrize("profile, match", [("nosuch", "unknown; use none, light, full"),
+                                            ("bad.yaml", "cannot parse")])
+def test_eval_refuses_a_bad_profile_in_one_line(bundle, tmp_path, profile, match):
+    (tmp_path / "bad.yaml").write_text("lighting: [\n")  # once, eval alone of the commands raised a traceback here
+    r = run_cli("eval", "--policy", str(bundle), "--profile", str(tmp_path / profile) if profile.endswith(".yaml")
+                else profile, "--episodes", "1", "--out", str(tmp_path / "x.json"))
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARN" not in ln]
+    assert r.returncode == 2 and len(lines) == 1 and match in lines[0] and not (tmp_path / "x.json").exists(), r.stderr

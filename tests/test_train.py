@@ -203,6 +203,8 @@ def test_train_refuses_bad_input_in_one_line(tmp_path):
     assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
     r = run_cli("train", "--run-dir", str(tmp_path / "r2"), "--resume")
     assert r.returncode == 2 and "holds no checkpoint" in r.stderr
+    r = run_cli("train", "--run-dir", str(tmp_path / "r3"), "--bc-epochs", "-1")  # once, it started collecting
+    assert r.returncode == 2 and "no negative epoch count" in r.stderr and not (tmp_path / "r3").exists()
 
 
 WALL_CLOCK = {"wall_time", "sps", "rollout_sps", "eval_time"}

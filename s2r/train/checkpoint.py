@@ -109,6 +109,9 @@ def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
         raise UserError(str(e)) from None
     if cfg.num_envs < 1 or cfg.total_steps < 1:
         raise UserError("--num-envs and --total-steps must be at least 1")
+    if cfg.demo_episodes < 1 or cfg.bc_epochs < 0:
+        raise UserError(f"--demo-episodes {cfg.demo_episodes} / --bc-epochs {cfg.bc_epochs}: need at least one demo "
+                        "episode and no negative epoch count")
     if not cfg.resume:
         return
     if point is not None:
