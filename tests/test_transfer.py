@@ -396,3 +396,25 @@ def test_recalibrate_refits_a_bundle_from_a_committed_table_with_a_headline_fixe
         r = recal(*args)
         lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
         assert r.returncode == 2 and len(lines) == 1 and match in lines[0], r.stderr
+
+
+def test_rank_lenses_reads_another_policys_successes_and_scores_by_hand(tmp_path):
+    """scripts/rank_lenses.py on a table worked out here: b's successes order a's looks exactly (+1), b's score
+    reversed against a's successes (-1), a's own score in a's order but for one swap; c has no order."""
+    import subprocess
+
+    a, b = [0.9, 0.7, 0.5, 0.3, 0.1], [0.8, 0.6, 0.5, 0.4, 0.2]
+    own_a, own_b = [0.1, 0.3, 0.2, 0.4, 0.5], [0.2, 0.3, 0.4, 0.5, 0.6]  # a's: looks 1 and 2 swapped
+    gap = lambda x: dict(late_tta_graded_pad_miss=x, early_tta_graded_pad_miss=x, tta_premature_close_fraction=0.0,
+                         frechet=1.0 + x, kid=x, ood=x, tta_miss_fraction=x)
+    pairs = [dict(policy=p, domain=f"d{i}", success_rate=s, episodes=100, gap=gap(g))
+             for p, ss, gs in (("a", a, own_a), ("b", b, own_b), ("c", [0.0] * 5, own_b))
+             for i, (s, g) in enumerate(zip(ss, gs))]
+    (tmp_path / "t.json").write_text(json.dumps(dict(pairs=pairs)))
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "rank_lenses.py"), str(tmp_path / "t.json"),
+                        "--json", str(tmp_path / "out.json")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads((tmp_path / "out.json").read_text())["tables"]["t.json"]
+    assert set(rows) == {"a", "b"}  # c failed everywhere: no order to rank
+    assert rows["a"]["measured_b"] == pytest.approx(1.0) and rows["a"]["lens_b"] == pytest.approx(-1.0)
+    assert rows["a"]["own"] == pytest.approx(-0.9)  # one adjacent swap of five: 1 - 6 * 2 / (5 * 24)
