@@ -165,7 +165,7 @@ def run(cfg: EvalConfig) -> dict:
     policy, env, source = _policy_and_env(cfg)
     env.profile = cfg.profile or env.profile
     env.reward_mode = cfg.reward_mode or env.reward_mode
-    _check_profile(env)
+    _check_profile(env, "--profile" if cfg.profile else f"{source}'s profile (pass --profile)")
     if cfg.ray:
         from s2r.ray_eval import evaluate_on_ray
 
@@ -181,15 +181,16 @@ def run(cfg: EvalConfig) -> dict:
                 mean_return=out["mean_return"])
 
 
-def _check_profile(env) -> None:
-    """A bad --profile (or domain file) as one line before any worker starts, as every other command does."""
+def _check_profile(env, where: str) -> None:
+    """A bad --profile (or domain file, or a bundle's profile file since moved) as one line before any worker
+    starts, as every other command does."""
     from s2r.errors import UserError
     from s2r.randomizers import ProfileError, load_profile
 
     try:
         load_profile(env.profile, axes=env.axes)
     except ProfileError as e:
-        raise UserError(f"--profile {env.profile}: {e}") from None
+        raise UserError(f"{where}: {e}") from None
 
 
 def _local_rollouts(cfg: EvalConfig, policy, env) -> dict:
