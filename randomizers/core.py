@@ -17,9 +17,12 @@ from typing import Any, Optional
 
 import numpy as np
 
+from s2r.errors import UserError
 
-class ProfileError(ValueError):
-    """A bad profile or range: the message names the key."""
+
+class ProfileError(ValueError, UserError):
+    """A bad profile or range: the message names the key. A UserError, so every command prints it as one line
+    and exits 2 wherever it is raised."""
 
 
 @dataclass

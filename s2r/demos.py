@@ -32,15 +32,12 @@ def run(cfg: DemosConfig) -> dict:
 
     from s2r.envs import make_env
     from s2r.errors import UserError
-    from s2r.randomizers import ProfileError, to_jsonable
+    from s2r.randomizers import to_jsonable
     from s2r.tasks import DiceExpert
 
     if cfg.episodes < 1:
         raise UserError(f"--episodes {cfg.episodes}: need at least one episode")
-    try:
-        env = make_env(cfg.env)
-    except ProfileError as e:
-        raise UserError(str(e)) from None
+    env = make_env(cfg.env)
     out = Path(cfg.out)
     env = RecordEpisode(env, str(out), trajectory_name=cfg.name, save_video=False, source_type="scripted",
                         source_desc="s2r DiceExpert (privileged state): approach, descend, close, lift")

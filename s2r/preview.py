@@ -108,14 +108,11 @@ def render_frames(env, seeds: list[int], desc: str = "preview"):
 
 def run(cfg: PreviewConfig) -> dict:
     from s2r.errors import UserError
-    from s2r.randomizers import ProfileError, load_profile
+    from s2r.randomizers import load_profile
 
     if cfg.num < 1:
         raise UserError(f"--num {cfg.num}: need at least one tile")
-    try:
-        load_profile(cfg.profile, axes=cfg.axes)  # validate before building anything
-    except ProfileError as e:
-        raise UserError(str(e)) from None
+    load_profile(cfg.profile, axes=cfg.axes)  # validate before building anything
     out = Path(cfg.out)
     seeds = [cfg.seed + i for i in range(cfg.num)]
     env = preview_env(cfg.size)

@@ -51,7 +51,6 @@ def run(cfg: RecordConfig) -> dict:
     from s2r.deploy import BundleError, load_policy
     from s2r.envs import make_env
     from s2r.errors import UserError
-    from s2r.randomizers import ProfileError
     from s2r.tasks import DiceExpert
 
     if cfg.episodes < 1:
@@ -63,10 +62,7 @@ def run(cfg: RecordConfig) -> dict:
             policy = load_policy(cfg.policy, with_reference=False)
         except BundleError as e:
             raise UserError(str(e)) from None
-    try:
-        env = make_env(replace(cfg.env, obs_mode="rgb", image_size=cfg.log_size))
-    except ProfileError as e:
-        raise UserError(str(e)) from None
+    env = make_env(replace(cfg.env, obs_mode="rgb", image_size=cfg.log_size))
     out, written = Path(cfg.out), {}
     # a temporary file of its own (mkstemp), renamed over OUT when whole: two `s2r transfer` runs sharing a folder
     # may record one domain's log at once, and each then writes the same bytes instead of both into one file

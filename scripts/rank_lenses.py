@@ -27,7 +27,8 @@ from s2r.gap.validation import spearman  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
-LABEL_FREE = ("log_frechet", "kid", "ood", "tta_miss_fraction")
+EXTRA_TERMS = ("log_frechet", "kid", "ood", "tta_miss_fraction")
+"""the label-free terms tried beside the mix"""
 
 
 def _z(v) -> np.ndarray:
@@ -39,9 +40,10 @@ def lenses(pairs: list[dict]) -> dict:
     """{policy: {reading: rho}} for one table's pairs (policies without an order left out)."""
     looks = sorted({p["domain"] for p in pairs})
     by = {(p["policy"], p["domain"]): p for p in pairs}
+    gap = {k: add_derived(dict(p["gap"])) for k, p in by.items()}  # the mixes, for pairs written before them
     pols = sorted({p["policy"] for p in pairs})
     success = {q: [by[q, d]["success_rate"] for d in looks] for q in pols}
-    score = {q: _z([add_derived(dict(by[q, d]["gap"]))[mix_name(PHASE_MIX_COMMON)] for d in looks]) for q in pols}
+    score = {q: _z([gap[q, d][mix_name(PHASE_MIX_COMMON)] for d in looks]) for q in pols}
     out = {}
     for pol in pols:
         if not has_order([by[pol, d] for d in looks]):
@@ -51,8 +53,8 @@ def lenses(pairs: list[dict]) -> dict:
         row |= {f"lens_{q}": spearman(score[q], s) for q in others}
         row["consensus_of_others"] = spearman(np.mean([score[q] for q in others], axis=0), s)
         row["own"] = spearman(score[pol], s)
-        for m in LABEL_FREE:
-            extra = _z([add_derived(dict(by[pol, d]["gap"]))[m] for d in looks])
+        for m in EXTRA_TERMS:
+            extra = _z([gap[pol, d][m] for d in looks])
             row[f"own_plus_{m}"] = spearman(score[pol] + 0.5 * extra, s)
         out[pol] = {k: round(float(v), 3) for k, v in row.items()}
     return out

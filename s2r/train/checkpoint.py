@@ -91,7 +91,7 @@ class Checkpoints:
 def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
     """Refuse bad input before anything starts: a run dir that holds a run (or not, with --resume), a resumed
     run's settings that differ, a bad profile or count. A resumed run says in one line where it continues."""
-    from s2r.randomizers import ProfileError, load_profile
+    from s2r.randomizers import load_profile
 
     run_dir = ckpts.dir.parent
     point = ckpts.resume_point()
@@ -103,10 +103,7 @@ def prepare(cfg: TrainConfig, ckpts: Checkpoints) -> None:
         what = point.name if point is not None else "demos/"
         raise UserError(f"{run_dir} already holds a run ({what}); pass --resume to continue it or choose "
                         "another --run-dir")
-    try:
-        load_profile(cfg.env.profile, axes=cfg.env.axes)
-    except ProfileError as e:
-        raise UserError(str(e)) from None
+    load_profile(cfg.env.profile, axes=cfg.env.axes)
     if cfg.num_envs < 1 or cfg.total_steps < 1:
         raise UserError("--num-envs and --total-steps must be at least 1")
     if cfg.demo_episodes < 1 or cfg.bc_epochs < 0:
