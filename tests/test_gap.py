@@ -229,6 +229,24 @@ def test_the_held_out_ceiling_is_the_loop_a_perfect_score_would_run_by_hand():
     assert rank_ceiling([0.1, 0.3, 0.5, 0.7, 0.9], [10000] * 5)["within_10"] > 0.99
 
 
+def test_the_rank_bar_ceiling_is_the_chance_a_perfect_score_ranks_every_policy_with_an_order_at_once():
+    """rank_bar_ceiling: the product of the ordered policies' ``reaches``; a policy that fails everywhere has no order
+    and is left out, not counted as a certain miss."""
+    from s2r.gap.calibration import rank_bar_ceiling, rank_ceilings
+
+    rates = {"wide": [0.1, 0.3, 0.5, 0.7, 0.9, 0.2], "narrow": [0.40, 0.62, 0.50, 0.58, 0.45, 0.66],
+             "floor": [0.0] * 6}
+    pairs = [dict(policy=k, domain=f"d{i}", success_rate=v, episodes=100) for k, vs in rates.items()
+             for i, v in enumerate(vs)]
+    c = rank_ceilings(pairs)
+    # "narrow" differs by more than noise (has_order) but spans 26 points: a perfect score ranks it at -0.8 in
+    # only part of the re-measurements
+    assert c["wide"]["reaches"] > 0.99 and 0.5 < c["narrow"]["reaches"] < 0.9 and c["floor"]["reaches"] == 0.0
+    assert rank_bar_ceiling(pairs, c) == pytest.approx(c["wide"]["reaches"] * c["narrow"]["reaches"])
+    floor = [p for p in pairs if p["policy"] == "floor"]
+    assert rank_bar_ceiling(floor, rank_ceilings(floor)) is None  # nothing to rank anywhere
+
+
 def test_test_time_augmentation_views_and_misses_by_hand():
     """tta_views: a dimmed copy (x0.8, rounded) and a noisy one seeded by each frame's stamp, so a frame gets the
     same noise in any batch; tta_frame_stats: a view misses where its tcp target moves by more than 1 cm or its

@@ -9,6 +9,7 @@ import pytest
 
 from conftest import ROOT, run_cli
 from s2r.gap.calibration import fit, leave_one_domain_out, predict, summarize
+from s2r.transfer import verdict_lines
 
 
 def pair(policy, domain, success, **gap):
@@ -239,6 +240,8 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     assert len(res["pairs"]) == 3 and {p["domain"] for p in res["pairs"]} == {"grey_dice", "overexposed", "mine"}
     assert all(p["episodes"] == 2 and p["gap"]["frechet"] is not None for p in res["pairs"])
     assert set(res["metrics"]) >= {"frechet", "kid", "ood", "action_gap", "open_loop_error"}
+    assert "rank_bar_ceiling" in res["headline"]  # None or a share: how much of the rank bar the noise leaves
+    assert any("meet the rank bar" in line for line in verdict_lines(res))
     assert (out / "transfer.png").stat().st_size > 1000
     assert len(list((out / "videos").glob("*/episode_*.mp4"))) == 3
     mtime = (out / "pairs" / "policy__mine.json").stat().st_mtime

@@ -417,6 +417,15 @@ def rank_ceilings(pairs: list[dict]) -> dict:
             for pol in sorted({p["policy"] for p in pairs})}
 
 
+def rank_bar_ceiling(pairs: list[dict], ceilings: dict) -> float | None:
+    """How often a perfect score would meet the rank bar (RANKS_RHO) within every policy with an order (has_order) at
+    once, at these episode counts: the product of their ceilings' ``reaches`` (each policy's episodes are its own,
+    so their re-measurements are independent). Under 1 by more than a little, a table can miss the bar by the
+    binomial noise alone; None where no policy has an order."""
+    ordered = [pol for pol in ceilings if has_order([p for p in pairs if p["policy"] == pol])]
+    return float(np.prod([ceilings[pol]["reaches"] for pol in ordered])) if ordered else None
+
+
 def _with_validation(cal: dict | None, scores: dict, predictions: list[dict], policy: str | None,
                      ceiling: dict | None = None) -> dict | None:
     """A calibration with how its metric fared on the pairs it was fitted on (``validation``): for one policy's,
@@ -523,6 +532,7 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
                    lodo_refused=int(len(hits) - len(made)),
                    lodo_within_10_of_predicted=float(np.mean(made)) if made else None,
                    lodo_rank_within=held_out_ranks(pairs, lodo["predictions"]),
+                   rank_bar_ceiling=rank_bar_ceiling(pairs, ceilings),
                    fixed_in_advance=fixed is not None, **({"mix_per_policy": lodo["mixes"]} if "mixes" in lodo else {}))
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
