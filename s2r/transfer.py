@@ -267,8 +267,8 @@ def verdict_lines(result: dict) -> list[str]:
              f"mean over its other domains, with no gap, {h.get('lodo_within_10_no_gap')})",
              f"  the held-out predictions' Spearman rho with the measured successes, within each policy (+1 at best; "
              f"harsher than the headline's own order): {h.get('lodo_rank_within')}",
-             f"  a perfect score would meet the rank bar (rho <= {RANKS_RHO}) within every policy with an order at once in "
-             f"{_fmt(h.get('rank_bar_ceiling'), '.0%')} of re-measurements at these episode counts"]
+             f"  a perfect score would meet the rank bar (rho <= {RANKS_RHO}) within every policy with an order at "
+             f"once in {_fmt(h.get('rank_bar_ceiling'), '.0%')} of re-measurements at these episode counts"]
     for pol, c in result.get("rank_ceilings", {}).items():
         lines.append(f"  rank ceiling {pol}: success sd {c['success_sd']:.3f} beside binomial noise {c['noise_sd']:.3f}"
                      f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "

@@ -614,4 +614,5 @@ __all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS"
            "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "add_derived", "add_matched", "check_headline", "choose",
            "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
            "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "needs_joint_states", "no_gap_baseline",
-           "policy_ceiling", "predict", "predicted_success", "rank_ceilings", "rank_score", "summarize"]
+           "policy_ceiling", "predict", "predicted_success", "rank_bar_ceiling", "rank_ceilings", "rank_score",
+           "summarize"]
