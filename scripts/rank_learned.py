@@ -1,0 +1,112 @@
+"""A ranker learned across tables, tested on a table it never saw (committed pairs only; no pair runs again).
+
+Within each policy with an order (s2r.gap.calibration.has_order), the log's label-free gap values are z-scored over
+that policy's looks, and a ridge regression of its z-scored successes on them is fitted on every *other* table's
+policies. A block whose policy shares the held-out one's name (the shipped bundle on every table, Table U's
+bundles on Table T) is left out of its training too: the same bundle's looks would leak its order. The learned
+weights then rank the held-out policy's looks; the reading is the Spearman rho of that order with its successes
+(+1 at best; the rank bar asks >= 0.8), beside the table's own headline's (sign flipped to match).
+
+    python scripts/rank_learned.py R=results/transfer_2026-12-21_t16_all.json X=results/transfer_2026-12-22_x21.json \\
+        [--lam 10] [--same-recipe] [--json results/rank_learned_2026-12-22.json]
+
+``--same-recipe`` trains only on the clones of the held-out policy's recipe (its name less the ``_s<seed>``): what a
+user with a table of their own recipe on several seeds could fit, not what one new policy can.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.gap.calibration import has_order  # noqa: E402
+from s2r.gap.validation import spearman  # noqa: E402
+from s2r.io import write_json  # noqa: E402
+from provenance import git_commit  # noqa: E402
+
+FEATURES = ("log_frechet", "kid", "log_ood", "ood_fraction", "action_gap", "log_open_loop_error",
+            "log_position_error", "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction",
+            "early_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction", "early_pad_miss_fraction",
+            "pad_excess", "late_pad_excess", "early_pad_excess", "log_slide_error", "slide_miss_fraction",
+            "late_tta_pad_miss_fraction", "early_tta_pad_miss_fraction", "late_tta_graded_pad_miss",
+            "early_tta_graded_pad_miss", "tta_miss_fraction", "tta_shift",
+            "premature_close_fraction", "tta_premature_close_fraction")
+"""the label-free values a replay reports, raw ones only (the mixes are sums of them)"""
+
+
+def _z(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    sd = v.std(0)
+    return (v - v.mean(0)) / np.where(sd > 0, sd, 1.0)
+
+
+def recipe(policy: str) -> str:
+    return re.sub(r"_s\d+$", "", policy)
+
+
+def blocks(tables: dict[str, dict]) -> tuple[dict, list[str]]:
+    """{(table, policy): (z-scored features, z-scored success, success, headline rho)} over the policies with an
+    order, on the features every table carries."""
+    feats = [f for f in FEATURES if all(f in p["gap"] for t in tables.values() for p in t["pairs"])]
+    out = {}
+    for label, t in tables.items():
+        within = t.get("headline", {}).get("spearman_within", {})
+        for pol in sorted({p["policy"] for p in t["pairs"]}):
+            ps = sorted((p for p in t["pairs"] if p["policy"] == pol), key=lambda p: p["domain"])
+            if not has_order(ps):
+                continue
+            s = np.array([p["success_rate"] for p in ps])
+            x = np.array([[p["gap"][f] for f in feats] for p in ps], np.float64)
+            hl = within.get(pol)
+            out[label, pol] = (_z(x), _z(s), s, None if hl is None else -hl)
+    return out, feats
+
+
+def held_out(data: dict, lam: float, same_recipe: bool) -> dict:
+    """{table: {policy: {"learned": rho, "headline": rho}}}, each block ranked by weights fitted without its table."""
+    out: dict = {}
+    for (label, pol), (x, _, s, hl) in data.items():
+        train = [k for k in data if k[0] != label and k[1] != pol
+                 and (not same_recipe or recipe(k[1]) == recipe(pol))]
+        if not train:
+            continue
+        xs, ys = np.vstack([data[k][0] for k in train]), np.concatenate([data[k][1] for k in train])
+        w = np.linalg.solve(xs.T @ xs + lam * np.eye(xs.shape[1]), xs.T @ ys)
+        out.setdefault(label, {})[pol] = dict(learned=round(spearman(x @ w, s), 3),
+                                              headline=None if hl is None else round(hl, 3), blocks=len(train))
+    return out
+
+
+def _fmt(v) -> str:
+    return "none" if v is None else f"{v:+.2f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tables", nargs="+", metavar="LABEL=RESULTS_JSON")
+    ap.add_argument("--lam", type=float, default=10.0, help="the ridge penalty (on z-scored features)")
+    ap.add_argument("--same-recipe", action="store_true")
+    ap.add_argument("--json", type=Path, help="also write the readings here")
+    args = ap.parse_args()
+    tables = {lab: json.loads(Path(p).read_text()) for lab, p in (a.split("=", 1) for a in args.tables)}
+    data, feats = blocks(tables)
+    result = held_out(data, args.lam, args.same_recipe)
+    for label, rows in result.items():
+        print(label, "  ".join(f"{pol} {r['learned']:+.2f} (headline {_fmt(r['headline'])})" for pol, r in rows.items()))
+    if args.json:
+        write_json(args.json, dict(command="python scripts/rank_learned.py " + " ".join(args.tables)
+                                   + f" --lam {args.lam}" + (" --same-recipe" if args.same_recipe else ""),
+                                   commit=git_commit(), features=feats, lam=args.lam,
+                                   same_recipe=args.same_recipe, tables=result))
+
+
+if __name__ == "__main__":
+    main()
