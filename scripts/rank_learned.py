@@ -10,6 +10,9 @@ weights then rank the held-out policy's looks; the reading is the Spearman rho o
     python scripts/rank_learned.py R=results/transfer_2026-12-21_t16_all.json X=results/transfer_2026-12-22_x21.json \\
         [--lam 10] [--same-recipe] [--json results/rank_learned_2026-12-22.json]
 
+``--freeze WEIGHTS_JSON`` fits one set of weights on every block given and writes it; ``--apply WEIGHTS_JSON`` ranks
+the given tables' policies with frozen weights (a table made after them: no fit at all).
+
 ``--same-recipe`` trains only on the clones of the held-out policy's recipe (its name less the ``_s<seed>``): what a
 user with a table of their own recipe on several seeds could fit, not what one new policy can.
 """
@@ -52,10 +55,10 @@ def recipe(policy: str) -> str:
     return re.sub(r"_s\d+$", "", policy)
 
 
-def blocks(tables: dict[str, dict]) -> tuple[dict, list[str]]:
+def blocks(tables: dict[str, dict], feats: list[str] | None = None) -> tuple[dict, list[str]]:
     """{(table, policy): (z-scored features, z-scored success, success, headline rho)} over the policies with an
-    order, on the features every table carries."""
-    feats = [f for f in FEATURES if all(f in p["gap"] for t in tables.values() for p in t["pairs"])]
+    order, on ``feats`` (default: the FEATURES every table carries)."""
+    feats = feats or [f for f in FEATURES if all(f in p["gap"] for t in tables.values() for p in t["pairs"])]
     out = {}
     for label, t in tables.items():
         within = t.get("headline", {}).get("spearman_within", {})
@@ -78,10 +81,24 @@ def held_out(data: dict, lam: float, same_recipe: bool) -> dict:
                  and (not same_recipe or recipe(k[1]) == recipe(pol))]
         if not train:
             continue
-        xs, ys = np.vstack([data[k][0] for k in train]), np.concatenate([data[k][1] for k in train])
-        w = np.linalg.solve(xs.T @ xs + lam * np.eye(xs.shape[1]), xs.T @ ys)
+        w = fit(data, train, lam)
         out.setdefault(label, {})[pol] = dict(learned=round(spearman(x @ w, s), 3),
                                               headline=None if hl is None else round(hl, 3), blocks=len(train))
+    return out
+
+
+def fit(data: dict, keys: list, lam: float) -> np.ndarray:
+    """Ridge weights on the z-scored blocks ``keys``."""
+    xs, ys = np.vstack([data[k][0] for k in keys]), np.concatenate([data[k][1] for k in keys])
+    return np.linalg.solve(xs.T @ xs + lam * np.eye(xs.shape[1]), xs.T @ ys)
+
+
+def applied(data: dict, w: np.ndarray) -> dict:
+    """{table: {policy: {"learned": rho, "headline": rho}}} with frozen weights."""
+    out: dict = {}
+    for (label, pol), (x, _, s, hl) in data.items():
+        out.setdefault(label, {})[pol] = dict(learned=round(spearman(x @ w, s), 3),
+                                              headline=None if hl is None else round(hl, 3))
     return out
 
 
@@ -95,10 +112,23 @@ def main() -> None:
     ap.add_argument("--lam", type=float, default=10.0, help="the ridge penalty (on z-scored features)")
     ap.add_argument("--same-recipe", action="store_true")
     ap.add_argument("--json", type=Path, help="also write the readings here")
+    ap.add_argument("--freeze", type=Path, metavar="WEIGHTS_JSON", help="fit on every block given, write the weights")
+    ap.add_argument("--apply", type=Path, metavar="WEIGHTS_JSON", help="rank with these frozen weights, fit nothing")
     args = ap.parse_args()
     tables = {lab: json.loads(Path(p).read_text()) for lab, p in (a.split("=", 1) for a in args.tables)}
     data, feats = blocks(tables)
-    result = held_out(data, args.lam, args.same_recipe)
+    if args.apply:
+        frozen = json.loads(args.apply.read_text())
+        data, feats = blocks(tables, frozen["features"])
+        result = applied(data, np.array(frozen["weights"]))
+    else:
+        result = held_out(data, args.lam, args.same_recipe)
+    if args.freeze:
+        w = fit(data, list(data), args.lam)
+        write_json(args.freeze, dict(command="python scripts/rank_learned.py " + " ".join(args.tables)
+                                     + f" --lam {args.lam} --freeze {args.freeze}", commit=git_commit(),
+                                     lam=args.lam, blocks=len(data), features=feats,
+                                     weights=[round(float(v), 6) for v in w]))
     for label, rows in result.items():
         print(label, "  ".join(f"{pol} {r['learned']:+.2f} (headline {_fmt(r['headline'])})" for pol, r in rows.items()))
     if args.json:
