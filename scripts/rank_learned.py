@@ -116,26 +116,20 @@ def main() -> None:
     ap.add_argument("--apply", type=Path, metavar="WEIGHTS_JSON", help="rank with these frozen weights, fit nothing")
     args = ap.parse_args()
     tables = {lab: json.loads(Path(p).read_text()) for lab, p in (a.split("=", 1) for a in args.tables)}
-    data, feats = blocks(tables)
-    if args.apply:
-        frozen = json.loads(args.apply.read_text())
-        data, feats = blocks(tables, frozen["features"])
-        result = applied(data, np.array(frozen["weights"]))
-    else:
-        result = held_out(data, args.lam, args.same_recipe)
+    command = "python scripts/rank_learned.py " + " ".join(sys.argv[1:])
+    frozen = json.loads(args.apply.read_text()) if args.apply else None
+    data, feats = blocks(tables, frozen and frozen["features"])
+    result = applied(data, np.array(frozen["weights"])) if frozen else held_out(data, args.lam, args.same_recipe)
     if args.freeze:
         w = fit(data, list(data), args.lam)
-        write_json(args.freeze, dict(command="python scripts/rank_learned.py " + " ".join(args.tables)
-                                     + f" --lam {args.lam} --freeze {args.freeze}", commit=git_commit(),
-                                     lam=args.lam, blocks=len(data), features=feats,
-                                     weights=[round(float(v), 6) for v in w]))
+        write_json(args.freeze, dict(command=command, commit=git_commit(), lam=args.lam, blocks=len(data),
+                                     features=feats, weights=[round(float(v), 6) for v in w]))
     for label, rows in result.items():
-        print(label, "  ".join(f"{pol} {r['learned']:+.2f} (headline {_fmt(r['headline'])})" for pol, r in rows.items()))
+        print(label, "  ".join(f"{pol} {r['learned']:+.2f} (headline {_fmt(r['headline'])})"
+                               for pol, r in rows.items()))
     if args.json:
-        write_json(args.json, dict(command="python scripts/rank_learned.py " + " ".join(args.tables)
-                                   + f" --lam {args.lam}" + (" --same-recipe" if args.same_recipe else ""),
-                                   commit=git_commit(), features=feats, lam=args.lam,
-                                   same_recipe=args.same_recipe, tables=result))
+        write_json(args.json, dict(command=command, commit=git_commit(), frozen=args.apply and str(args.apply),
+                                   features=feats, lam=args.lam, same_recipe=args.same_recipe, tables=result))
 
 
 if __name__ == "__main__":

@@ -421,3 +421,38 @@ def test_rank_lenses_reads_another_policys_successes_and_scores_by_hand(tmp_path
     assert set(rows) == {"a", "b"}  # c failed everywhere: no order to rank
     assert rows["a"]["measured_b"] == pytest.approx(1.0) and rows["a"]["lens_b"] == pytest.approx(-1.0)
     assert rows["a"]["own"] == pytest.approx(-0.9)  # one adjacent swap of five: 1 - 6 * 2 / (5 * 24)
+
+
+def test_rank_learned_holds_each_table_out_and_never_trains_a_bundle_on_its_own_looks(tmp_path):
+    """scripts/rank_learned.py on two tables worked out here: the misses order every policy's looks exactly, so
+    weights fitted on the other table rank them at +1; a bundle on both tables (q) is never trained on its own
+    looks; frozen weights applied to a table fit nothing and rank the same; a policy with no order is left out."""
+    import subprocess
+
+    success = [0.9, 0.7, 0.5, 0.3, 0.1]
+    gap = lambda s, j: dict(miss_fraction=1.0 - s + 0.01 * j)  # a policy-specific offset: z-scores drop it
+    tables = {}
+    for label, pols in (("A", ("p_s1", "q")), ("B", ("p_s2", "q"))):
+        pairs = [dict(policy=p, domain=f"d{i}", success_rate=s, episodes=100, gap=gap(s, j))
+                 for j, p in enumerate(pols) for i, s in enumerate(success)]
+        pairs += [dict(policy="flat", domain=f"d{i}", success_rate=0.0, episodes=100, gap=gap(0.0, i))
+                  for i in range(5)]
+        tables[label] = tmp_path / f"{label}.json"
+        tables[label].write_text(json.dumps(dict(pairs=pairs)))
+
+    def run(*args):
+        r = subprocess.run([sys.executable, str(ROOT / "scripts" / "rank_learned.py"), *args],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        return r
+
+    ab = [f"{k}={v}" for k, v in tables.items()]
+    run(*ab, "--json", str(tmp_path / "held.json"), "--freeze", str(tmp_path / "w.json"))
+    held = json.loads((tmp_path / "held.json").read_text())["tables"]
+    assert set(held["A"]) == {"p_s1", "q"}  # flat failed everywhere: no order
+    assert held["A"]["p_s1"]["learned"] == pytest.approx(1.0) and held["A"]["p_s1"]["blocks"] == 2
+    assert held["A"]["q"]["blocks"] == 1  # B's q is the same bundle: left out of A's q's training
+    w = json.loads((tmp_path / "w.json").read_text())
+    assert w["features"] == ["miss_fraction"] and w["weights"][0] < 0  # more misses, less success
+    run(f"B={tables['B']}", "--apply", str(tmp_path / "w.json"), "--json", str(tmp_path / "applied.json"))
+    assert json.loads((tmp_path / "applied.json").read_text())["tables"]["B"]["q"]["learned"] == pytest.approx(1.0)
