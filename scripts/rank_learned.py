@@ -1,10 +1,10 @@
 """A ranker learned across tables, tested on a table it never saw (committed pairs only; no pair runs again).
 
-Within each policy with an order (s2r.gap.calibration.has_order), the log's label-free gap values are z-scored over
-that policy's looks, and a ridge regression of its z-scored successes on them is fitted on every *other* table's
-policies. A block whose policy shares the held-out one's name (the shipped bundle on every table, Table U's
-bundles on Table T) is left out of its training too: the same bundle's looks would leak its order. The learned
-weights then rank the held-out policy's looks; the reading is the Spearman rho of that order with its successes
+Within each policy with an order (s2r.gap.calibration.has_order), the raw gap values a replay reports (none uses the
+success; LOG_SCALE ones on their log10 scale) are z-scored over that policy's looks, and a ridge regression of its
+z-scored successes on them is fitted on every *other* table's policies. A block whose policy shares the held-out
+one's name (the shipped bundle on every table, Table U's bundles on Table T) is left out of its training too: the
+same bundle's looks would leak its order. The learned weights then rank the held-out policy's looks; the reading is the Spearman rho of that order with its successes
 (+1 at best; the rank bar asks >= 0.8), beside the table's own headline's (sign flipped to match).
 
     python scripts/rank_learned.py R=results/transfer_2026-12-21_t16_all.json X=results/transfer_2026-12-22_x21.json \\
@@ -30,19 +30,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from s2r.gap.calibration import has_order  # noqa: E402
+from s2r.gap.calibration import LOG_SCALE, add_derived, gap_values, has_order  # noqa: E402
 from s2r.gap.validation import spearman  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
-FEATURES = ("log_frechet", "kid", "log_ood", "ood_fraction", "action_gap", "log_open_loop_error",
-            "log_position_error", "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction",
-            "early_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction", "early_pad_miss_fraction",
-            "pad_excess", "late_pad_excess", "early_pad_excess", "log_slide_error", "slide_miss_fraction",
-            "late_tta_pad_miss_fraction", "early_tta_pad_miss_fraction", "late_tta_graded_pad_miss",
-            "early_tta_graded_pad_miss", "tta_miss_fraction", "tta_shift",
-            "premature_close_fraction", "tta_premature_close_fraction")
-"""the label-free values a replay reports, raw ones only (the mixes are sums of them)"""
+FEATURES = tuple(f"log_{m}" if m in LOG_SCALE else m for m in gap_values({}) if m not in add_derived({}))
+"""the raw values a replay reports (s2r.gap.calibration.gap_values less what add_derived sums from them)"""
 
 
 def _z(v) -> np.ndarray:
@@ -73,17 +67,27 @@ def blocks(tables: dict[str, dict], feats: list[str] | None = None) -> tuple[dic
     return out, feats
 
 
-def held_out(data: dict, lam: float, same_recipe: bool) -> dict:
-    """{table: {policy: {"learned": rho, "headline": rho}}}, each block ranked by weights fitted without its table."""
-    out: dict = {}
-    for (label, pol), (x, _, s, hl) in data.items():
+def held_out(data: dict, lam: float, same_recipe: bool):
+    """(table, policy) -> (weights fitted without that table and without that bundle, blocks fitted on), or None
+    where nothing is left to fit on."""
+    def weights(label: str, pol: str):
         train = [k for k in data if k[0] != label and k[1] != pol
                  and (not same_recipe or recipe(k[1]) == recipe(pol))]
-        if not train:
+        return (fit(data, train, lam), len(train)) if train else None
+    return weights
+
+
+def readings(data: dict, weights) -> dict:
+    """{table: {policy: {"learned": rho, "headline": rho[, "blocks": n]}}}: each block ranked by the weights
+    ``weights(table, policy)`` gives with the blocks they were fitted on (None for frozen ones)."""
+    out: dict = {}
+    for (label, pol), (x, _, s, hl) in data.items():
+        got = weights(label, pol)
+        if got is None:
             continue
-        w = fit(data, train, lam)
-        out.setdefault(label, {})[pol] = dict(learned=round(spearman(x @ w, s), 3),
-                                              headline=None if hl is None else round(hl, 3), blocks=len(train))
+        w, n = got
+        row = dict(learned=round(spearman(x @ w, s), 3), headline=None if hl is None else round(hl, 3))
+        out.setdefault(label, {})[pol] = row if n is None else dict(row, blocks=n)
     return out
 
 
@@ -91,15 +95,6 @@ def fit(data: dict, keys: list, lam: float) -> np.ndarray:
     """Ridge weights on the z-scored blocks ``keys``."""
     xs, ys = np.vstack([data[k][0] for k in keys]), np.concatenate([data[k][1] for k in keys])
     return np.linalg.solve(xs.T @ xs + lam * np.eye(xs.shape[1]), xs.T @ ys)
-
-
-def applied(data: dict, w: np.ndarray) -> dict:
-    """{table: {policy: {"learned": rho, "headline": rho}}} with frozen weights."""
-    out: dict = {}
-    for (label, pol), (x, _, s, hl) in data.items():
-        out.setdefault(label, {})[pol] = dict(learned=round(spearman(x @ w, s), 3),
-                                              headline=None if hl is None else round(hl, 3))
-    return out
 
 
 def _fmt(v) -> str:
@@ -119,7 +114,8 @@ def main() -> None:
     command = "python scripts/rank_learned.py " + " ".join(sys.argv[1:])
     frozen = json.loads(args.apply.read_text()) if args.apply else None
     data, feats = blocks(tables, frozen and frozen["features"])
-    result = applied(data, np.array(frozen["weights"])) if frozen else held_out(data, args.lam, args.same_recipe)
+    weights = (lambda *_: (np.array(frozen["weights"]), None)) if frozen else held_out(data, args.lam, args.same_recipe)
+    result = readings(data, weights)
     if args.freeze:
         w = fit(data, list(data), args.lam)
         write_json(args.freeze, dict(command=command, commit=git_commit(), lam=args.lam, blocks=len(data),
