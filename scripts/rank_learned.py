@@ -4,8 +4,9 @@ Within each policy with an order (s2r.gap.calibration.has_order), the raw gap va
 success; LOG_SCALE ones on their log10 scale) are z-scored over that policy's looks, and a ridge regression of its
 z-scored successes on them is fitted on every *other* table's policies. A block whose policy shares the held-out
 one's name (the shipped bundle on every table, Table U's bundles on Table T) is left out of its training too: the
-same bundle's looks would leak its order. The learned weights then rank the held-out policy's looks; the reading is the Spearman rho of that order with its successes
-(+1 at best; the rank bar asks >= 0.8), beside the table's own headline's (sign flipped to match).
+same bundle's looks would leak its order. The learned weights then rank the held-out policy's looks; the reading is
+the Spearman rho of that order with its successes (+1 at best; the rank bar asks >= 0.8), beside the table's own
+headline's (sign flipped to match).
 
     python scripts/rank_learned.py R=results/transfer_2026-12-21_t16_all.json X=results/transfer_2026-12-22_x21.json \\
         [--lam 10] [--same-recipe] [--json results/rank_learned_2026-12-22.json]
