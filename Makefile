@@ -21,10 +21,14 @@ $(STAMP): pyproject.toml scripts/setup_system.sh
 	@$(PY) -c "import cv2, torch, mani_skill, sapien, s2r.tasks; import gymnasium as gym; gym.spec('GraspDice-v1'); print('setup: ok (torch', torch.__version__, ', cv2', cv2.__version__, ')')"
 	@touch $(STAMP)
 
-# import-linter first: a broken layer contract fails the suite before any test runs
+# import-linter first: a broken layer contract fails the suite before any test runs. The tests run in TEST_JOBS
+# processes (pytest-xdist): a test leaves about a third of 2 cores idle (start-up, imports, one-thread Python), so
+# two at once take the suite from 15.8 to 10.6 min (docs/decisions.md, 2026-12-23). The Ray tests share one worker
+# (xdist_group), so that one Ray cluster runs at a time. `make test TEST_JOBS=0` runs them in this process.
+TEST_JOBS ?= 2
 test: setup
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadgroup)
 
 demo: setup
 	$(PY) -m s2r.demo

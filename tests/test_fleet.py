@@ -9,6 +9,8 @@ import mcap_factory as mf
 from test_replay import _chunks, _damage
 
 ray = pytest.importorskip("ray", reason="Ray is the optional extra s2r[ray] (make setup installs it)")
+# under `make test`'s parallel workers these tests share one, so that one local Ray cluster runs at a time
+pytestmark = pytest.mark.xdist_group("ray")
 
 
 @pytest.fixture(scope="module")
