@@ -12,6 +12,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_MCAP = ROOT.parent / "shared" / "data" / "mcap"
 
 
+def pytest_collection_modifyitems(items):
+    """The tests marked heavy (a minute or more each) first: under `make test`'s parallel workers the last long test
+    to start decides when the suite ends, and one started last ran 2.5 min alone (docs/decisions.md, 2026-12-23)."""
+    items.sort(key=lambda item: item.get_closest_marker("heavy") is None)
+
+
 def run_cli(*args: str, timeout: float = 600, env: dict | None = None) -> subprocess.CompletedProcess:
     """Run the installed ``s2r`` command as a user would, capturing its output."""
     return subprocess.run([sys.executable, "-m", "s2r", *args], capture_output=True, text=True, timeout=timeout,

@@ -4,9 +4,12 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT
 
 
+@pytest.mark.heavy
 def test_demo_pipeline_smoke(tmp_path):
     out = tmp_path / "demo"
     r = subprocess.run([sys.executable, "-m", "s2r.demo", "--smoke", "--out", str(out)], capture_output=True,

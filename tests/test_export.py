@@ -86,6 +86,7 @@ def test_deploy_and_gap_import_without_the_simulator(bundle):
     assert "(1, 7)" in r.stdout
 
 
+@pytest.mark.heavy
 def test_eval_of_bundle_equals_eval_of_checkpoint_and_a_seed_alone_repeats_its_episode(bundle, tmp_path):
     """The bundle through the robot's path gives the checkpoint's episodes; and seed k replayed alone in one
     worker is the episode it was inside the 2-worker evaluation of 6 seeds (crossing the scene block boundary

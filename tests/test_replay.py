@@ -398,6 +398,7 @@ def test_calibrations_pair_by_namespace_frame_id_or_as_the_only_one_and_a_mismat
     assert t["/cam/image"]["frames"] == 2
 
 
+@pytest.mark.heavy
 def test_memory_stays_bounded_for_an_8000x8000_frame_and_flat_over_long_1080p_logs(bundle, tmp_path):
     """One 192 MB rgb8 frame, 1080p raw frames beyond a batch's byte bound, and 1080p JPEG logs of 100 and 1,000
     frames: every peak under 1.5 GB, and the 1,000-frame log's peak that of the 100-frame one (flat over the log)."""

@@ -249,6 +249,7 @@ print(f"{time.time() - t:.2f}")
 """
 
 
+@pytest.mark.heavy
 def test_the_table_free_shader_packs_render_the_stock_packs_pixels(tmp_path):
     """tasks/shaders.py drops SAPIEN's BRDF table (10-12 s of lavapipe per process): the wrist camera (minimal)
     and the filmed view (default) under `full` must be the stock packs' pictures to the bit."""

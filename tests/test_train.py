@@ -152,6 +152,7 @@ def read_metrics(run_dir):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.heavy
 def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
     d = tiny_run
     assert (d / "checkpoints" / "latest.pt").is_file() and (d / "checkpoints" / "best.pt").is_file()
@@ -166,6 +167,7 @@ def test_short_run_writes_checkpoints_metrics_and_config(tiny_run):
     assert 0 < diff < 0.05
 
 
+@pytest.mark.heavy
 def test_reused_demos_warm_start_the_critic_only_for_the_objective_their_returns_are_of(tiny_run):
     from s2r.config import EnvConfig
     from s2r.train.config import TrainConfig
@@ -184,6 +186,7 @@ def test_reused_demos_warm_start_the_critic_only_for_the_objective_their_returns
     assert "mc_return" in returns_for(dict(old), TrainConfig(run_dir=tiny_run, gamma=0.99))
 
 
+@pytest.mark.heavy
 def test_a_run_with_adr_drives_the_profile_and_keeps_its_state(tmp_path):
     # every numeric range of `full` (the default), the JPEG quality (an integer) and the distractors' colours (a list
     # of RGB lists) among them: their boundary episodes must reach the axes in the shapes the axes sample
@@ -228,6 +231,7 @@ def _run_until(args, log, until, what):
             p.wait(timeout=60)
 
 
+@pytest.mark.heavy
 def test_kill9_during_demos_after_cloning_and_during_ppo_resumes_to_the_uninterrupted_run(tmp_path, tiny_run):
     """Killed three times (a demo chunk written, bc.pt before any PPO checkpoint, a PPO checkpoint before the
     end), --resume continues each time from what was written and ends as the uninterrupted run did: the same
@@ -361,6 +365,7 @@ def test_the_bc_term_clones_teacher_steps_always_and_the_learners_visits_only_wi
     assert abs(same - moved) > 1e-3  # --relabel: the learner's visits cloned too (DAgger)
 
 
+@pytest.mark.heavy
 def test_a_residual_actor_fine_tunes_its_correction_alone_and_exports(tmp_path, tiny_run):
     from s2r.checkpoint import load_agent
 

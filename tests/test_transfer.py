@@ -224,6 +224,7 @@ def test_a_held_out_policy_is_scored_by_the_headline_and_line_chosen_without_it(
     assert r["pooled_within_10"] == 1 and r["pooled_refused"] == 0
 
 
+@pytest.mark.heavy
 def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the_replay(bundle, tmp_path):
     """Shipped domains and one written here from docs/domains.md's format: logs recorded, replayed through the
     bundle, closed-loop success measured, transfer.json + PNG + a video per pair; a second run resumes from the
