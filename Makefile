@@ -22,9 +22,9 @@ $(STAMP): pyproject.toml scripts/setup_system.sh
 	@touch $(STAMP)
 
 # import-linter first: a broken layer contract fails the suite before any test runs. The tests run in TEST_JOBS
-# processes (pytest-xdist): a test leaves about a third of 2 cores idle (start-up, imports, one-thread Python), so
-# two at once take the suite from 15.8 to 10.6 min (docs/decisions.md, 2026-12-23). The Ray tests share one worker
-# (xdist_group), so that one Ray cluster runs at a time. `make test TEST_JOBS=0` runs them in this process.
+# processes (pytest-xdist): one test at a time leaves part of 2 cores idle (start-up, imports, one-thread Python;
+# the figures in docs/decisions.md, 2026-12-23). The Ray tests share one worker (xdist_group), so that one Ray
+# cluster runs at a time. `make test TEST_JOBS=0` runs them in this process.
 TEST_JOBS ?= 2
 test: setup
 	$(VENV)/bin/lint-imports

@@ -14,7 +14,7 @@ SHARED_MCAP = ROOT.parent / "shared" / "data" / "mcap"
 
 def pytest_collection_modifyitems(items):
     """The tests marked heavy (a minute or more each) first: under `make test`'s parallel workers the last long test
-    to start decides when the suite ends, and one started last ran 2.5 min alone (docs/decisions.md, 2026-12-23)."""
+    to start decides when the suite ends (docs/decisions.md, 2026-12-23)."""
     items.sort(key=lambda item: item.get_closest_marker("heavy") is None)
 
 
