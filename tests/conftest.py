@@ -13,8 +13,8 @@ SHARED_MCAP = ROOT.parent / "shared" / "data" / "mcap"
 
 
 def pytest_collection_modifyitems(items):
-    """The tests marked heavy (a minute or more each) first: under `make test`'s parallel workers the last long test
-    to start decides when the suite ends (docs/decisions.md, 2026-12-23)."""
+    """The tests marked heavy (pyproject.toml says which) first: under `make test`'s parallel workers the last long
+    test to start decides when the suite ends (docs/decisions.md, 2026-12-23)."""
     items.sort(key=lambda item: item.get_closest_marker("heavy") is None)
 
 
