@@ -141,6 +141,15 @@ class GripperMap:
 
 GRIPPER = GripperMap()
 
+# ---------------------------------------------------------------------------------------------- the object
+DICE_EDGE_M = 0.02
+"""the dice's edge where the object axis is off (the task's default; the training profiles sample around it)"""
+PAD_SQUEEZE_M = 0.0023
+"""a grasped dice's edge minus the pads' opening on it: the finger target lies past contact (GripperMap.low) and the
+pads give (the expert's grasps under ``full``: docs/decisions.md, 2026-12-23)"""
+HOLDING_OPENING_M = (0.003, GRIPPER.stroke - 0.01)
+"""the pads' openings read as holding something: below, closed on air; above, open or opening"""
+
 # ---------------------------------------------------------------------------------------------- the workspace
 TABLE_Z = 0.0
 """the table top in the base frame (the base sits on it)"""
@@ -252,6 +261,6 @@ def action_json(control_mode: str, decision_period_s: float) -> dict:
     }
 
 
-__all__ = ["ACTION", "CAMERA", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "JOINTS", "JOINT_ALIASES", "Layout", "PRIV",
-           "REACH", "STATE", "TCP_FLOOR", "action_json", "action_scale", "normalize_ee_delta", "state_vector",
-           "tcp_pose", "workspace_json"]
+__all__ = ["ACTION", "CAMERA", "DICE_EDGE_M", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "HOLDING_OPENING_M", "JOINTS",
+           "JOINT_ALIASES", "Layout", "PAD_SQUEEZE_M", "PRIV", "REACH", "STATE", "TCP_FLOOR", "action_json",
+           "action_scale", "normalize_ee_delta", "state_vector", "tcp_pose", "workspace_json"]

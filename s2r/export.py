@@ -158,6 +158,7 @@ def policy_meta(env: EnvConfig, ckpt: dict, env_info: dict) -> dict:
         "action": contract.action_json(env.control_mode, period),
         "workspace": contract.workspace_json(),
         "randomization_profile": env.profile,
+        "object": object_json(env),
         "training": {"global_step": ckpt["global_step"], "update": ckpt["update"],
                      "eval_success_rate": ckpt.get("eval_success_rate"), "best_eval_success_rate": ckpt.get("best"),
                      "reward_mode": env.reward_mode, "seed": ckpt["config"].get("seed")},
@@ -167,6 +168,19 @@ def policy_meta(env: EnvConfig, ckpt: dict, env_info: dict) -> dict:
                     "value": "critic value (privileged inputs at their sim mean)", "sample": "stochastic action"},
         "files": {"policy.pt": "TorchScript", "sim_reference.npz": "simulated-frame statistics for s2r replay"},
     }
+
+
+def object_json(env: EnvConfig) -> dict:
+    """The dice edges the policy was trained on: its profile's ``object.dice_size``, or the task's default edge where
+    the object axis is off. A replay compares the edge a log's gripper closed on with them."""
+    from s2r.randomizers.profiles import load_profile
+
+    axis = next(a for a in load_profile(env.profile, env.axes).axes if a.name == "object")
+    if not axis.enabled:
+        return {"dice_edge_m": [contract.DICE_EDGE_M] * 2, "source": "the task's default dice (object axis off)"}
+    r = axis.ranges["dice_size"]
+    lo, hi = (min(r.choices), max(r.choices)) if r.dist == "choice" else r.bounds
+    return {"dice_edge_m": [float(lo), float(hi)], "source": f"profile {env.profile}: object.dice_size"}
 
 
 def sim_reference(agent: ActorCritic, env: EnvConfig, episodes: int, seed: int, num_envs: int):

@@ -78,7 +78,7 @@ class GraspDiceEnv(BaseEnv):
         *args,
         robot_uids: str = "kinova_gen3",
         robot_init_qpos_noise: float = 0.02,
-        dice_size: float = 0.02,
+        dice_size: float = contract.DICE_EDGE_M,
         spawn_half_size: float = 0.05,
         waypoint_time: float = EnvConfig.waypoint_time,
         randomization=None,

@@ -89,10 +89,11 @@ def encode_compressed(img: np.ndarray, fmt: str) -> bytes:
 def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, size=(48, 64),
                camera_info: bool = True, corrupt: set[int] = frozenset(), compression: str = "zstd",
                extra_joint_states: bool = False, chunk_size: int = 1024 * 1024, enable_crcs: bool = True,
-               calibrations: dict | None = None, gen3_joints: bool = False) -> Path:
+               calibrations: dict | None = None, gen3_joints: bool = False, openings: list | None = None) -> Path:
     """topics: name -> ("raw", encoding) | ("compressed", format). Returns the path. ``calibrations``: image topic
     -> (calibration topic, frame_id, (height, width) it states, fx) in place of <namespace>/camera_info (fx 0: an
-    all-zero K); the image then carries that frame_id."""
+    all-zero K); the image then carries that frame_id. ``openings``: with gen3_joints, the pads' opening (m) at
+    each frame, as the two finger joints of a Robotiq 2F-85 driver (half the opening each)."""
     from mcap_ros2.writer import Writer
 
     h, w = size
@@ -124,9 +125,11 @@ def write_ros2(path: Path, topics: dict[str, tuple[str, str]], frames: int = 3, 
                     wr.write_message(topic, sch["sensor_msgs/msg/CompressedImage"],
                                      {"header": hd, "format": enc, "data": data}, log_time=t, publish_time=t)
             if gen3_joints:  # a real driver's names (ros2_kortex), the arm moving a little each frame
+                fingers = ["robotiq_85_left_knuckle_joint", "robotiq_85_right_knuckle_joint"] if openings else []
+                q = gen3_q(i).tolist() + ([openings[i] / 2] * 2 if openings else [])
                 wr.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
-                    "header": header(t, "base"), "name": [f"gen3_joint_{k}" for k in range(1, 8)],
-                    "position": gen3_q(i).tolist(), "velocity": [0.0] * 7, "effort": []}, log_time=t, publish_time=t)
+                    "header": header(t, "base"), "name": [f"gen3_joint_{k}" for k in range(1, 8)] + fingers,
+                    "position": q, "velocity": [0.0] * len(q), "effort": []}, log_time=t, publish_time=t)
             if extra_joint_states:
                 wr.write_message("/joint_states", sch["sensor_msgs/msg/JointState"], {
                     "header": header(t, "base"), "name": ["a"], "position": [0.1], "velocity": [0.0], "effort": []},

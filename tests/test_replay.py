@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -469,6 +470,63 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
     assert ol["frames"] >= 2 and ol["mean"] < 0.01 * 2, ol
     # the pad misses need the tcp's orientation, which the logged joint states give on every frame
     assert ol["miss_fraction"] == 0.0 and ol["pad_miss_fraction"] == 0.0, ol
+
+
+def test_the_object_the_gripper_held_is_measured_against_the_training_dice(bundle, tmp_path):
+    """The edge of what the log's fingers closed on (their opening where it reads as holding, plus the pads'
+    squeeze) beside the dice the bundle was trained on (policy.json); a log whose fingers never held anything,
+    or that has no finger joints, is said to be of unknown size."""
+    from s2r import contract
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    open_ = contract.GRIPPER.stroke
+    cases = {"small": [open_, open_, 0.014 - contract.PAD_SQUEEZE_M] * 2,
+             "usual": [open_, 0.02 - contract.PAD_SQUEEZE_M] * 3, "air": [open_, 0.0, 0.0], "none": None}
+    for name, openings in cases.items():
+        mf.write_ros2(logs / f"{name}.mcap", {"/cam/image": ("raw", "rgb8")}, frames=len(openings or [0, 0]),
+                      gen3_joints=True, openings=openings)
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(logs), "--out", str(tmp_path / "o"), "--no-figures")
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = {Path(f["file"]).stem: f["topics"][0]["object"]
+           for f in json.loads((tmp_path / "o" / "report.json").read_text())["files"]}
+    assert got["small"]["trained_edge_m"] == [0.016, 0.025]
+    assert abs(got["small"]["edge_m"] - 0.014) < 1e-6 and got["small"]["messages"] == 2
+    assert got["small"]["outside_training"] is True and "14.0 mm" in got["small"]["note"]
+    assert abs(got["usual"]["edge_m"] - 0.02) < 1e-6 and got["usual"]["outside_training"] is False
+    for name in ("air", "none"):
+        assert got[name]["edge_m"] is None and "size unknown" in got[name]["note"]
+
+
+def test_a_prediction_for_an_object_outside_the_training_dice_says_so():
+    from s2r.deploy.joints import object_report
+    from s2r.deploy.replayer import _caution_object
+
+    meta = {"object": {"dice_edge_m": [0.016, 0.025]}}
+    rep = dict(prediction=dict(predicted_success=0.8, caution=None),
+               object=object_report(dict(edge_m=0.0139, messages=9), meta))
+    _caution_object(rep)
+    assert "about 14 mm, outside the 16-25 mm dice" in rep["prediction"]["caution"]
+    inside = dict(prediction=dict(predicted_success=0.8, caution="an earlier one"),
+                  object=object_report(dict(edge_m=0.0205, messages=9), meta))
+    _caution_object(inside)
+    assert inside["prediction"]["caution"] == "an earlier one"
+    old = object_report(dict(edge_m=0.0139, messages=9), {})
+    assert old["outside_training"] is None and "re-export" in old["note"]
+
+
+def test_the_edge_read_from_an_expert_log_is_the_simulated_dice(tmp_path):
+    """On the real simulator: the expert's grasps of 13-15 mm dice (the small_dice domain) read as 12.5-16.5 mm (the
+    pads' squeeze varies by about a millimetre a grasp), outside the shipped bundle's 16-25 mm."""
+    log = tmp_path / "small.mcap"
+    r = run_cli("record", "--out", str(log), "--episodes", "3", "--seed", "4000000", "--log-size", "64",
+                "--profile", str(ROOT / "randomizers" / "domains" / "second_set" / "small_dice.yaml"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = run_cli("replay", "--policy", str(ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"), "--mcap", str(log),
+                "--out", str(tmp_path / "o"), "--no-figures", "--no-tta")
+    assert r.returncode == 0, r.stderr[-2000:]
+    (t,) = json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]
+    assert 0.0125 <= t["object"]["edge_m"] <= 0.0165 and t["object"]["outside_training"] is True, t["object"]
 
 
 def test_empty_compressed_frames_are_named_not_left_to_opencv():

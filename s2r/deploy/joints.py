@@ -63,3 +63,35 @@ class JointTrack:
             out[k] = contract.state_vector(q9, contract.tcp_pose(q9[:len(contract.ARM_JOINTS)]))
             lags[k] = abs(self.stamps[best] - t)
         return out, lags
+
+    def grasp(self) -> Optional[dict]:
+        """The edge of what the log's gripper closed on: the median opening of the pads (the two finger joints'
+        travel, contract units) over the JointStates whose opening reads as holding something
+        (contract.HOLDING_OPENING_M), plus contract.PAD_SQUEEZE_M; None where the fingers never held anything or
+        the log names no finger joints. A grasped object smaller than the training dice needs more precision than
+        the pads' tolerance the open-loop misses are counted with."""
+        if not self.q:
+            return None
+        opening = np.asarray(self.q)[:, len(contract.ARM_JOINTS):].sum(1)
+        lo, hi = contract.HOLDING_OPENING_M
+        held = np.isfinite(opening) & (opening > lo) & (opening < hi)
+        if not held.any():
+            return None
+        return dict(edge_m=float(np.median(opening[held]) + contract.PAD_SQUEEZE_M), messages=int(held.sum()))
+
+
+def object_report(grasp: Optional[dict], meta: dict) -> dict:
+    """What a replay says of the object the log's gripper held, against the edges the bundle was trained on."""
+    trained = (meta.get("object") or {}).get("dice_edge_m")
+    if grasp is None:
+        return dict(edge_m=None, trained_edge_m=trained,
+                    note="the log's fingers never held anything (or it names no finger joints): size unknown")
+    out = dict(**grasp, trained_edge_m=trained, outside_training=None)
+    if trained is None:
+        return dict(out, note="this bundle predates s2r recording its training dice (re-export it to compare)")
+    lo, hi = trained
+    # the estimate's own spread (about 1 mm a grasp) is no reason to call a log outside
+    out["outside_training"] = not lo - 0.001 <= grasp["edge_m"] <= hi + 0.001
+    return dict(out, note=f"an object of about {grasp['edge_m'] * 1000:.1f} mm: the pads' median opening on it over "
+                          f"{grasp['messages']} joint states, plus the {contract.PAD_SQUEEZE_M * 1000:g} mm they "
+                          f"squeeze; trained on {lo * 1000:g}-{hi * 1000:g} mm")

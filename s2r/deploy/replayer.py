@@ -21,7 +21,7 @@ from s2r.progress import tqdm
 from .adapt import CropPlan, adapt, plan_crop, thumbnail
 from .bundle import BundleError, Policy
 from .decode import UnsupportedEncoding, compressed_size_hint, decode, frame_id, raw_size, stamp_ns
-from .joints import JointTrack
+from .joints import JointTrack, object_report
 from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, pair_calibration, scan
 
 ACTION_TOPIC = "/s2r/policy_action"
@@ -387,7 +387,9 @@ class Replayer:
             from s2r.gap.metrics import tta_frame_stats, tta_summary
 
             gap["tta"] = tta_summary(*tta_frame_stats(A, V))
-        rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap))
+        rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap),
+                   object=object_report(self.joints.grasp(), self.meta))
+        _caution_object(rep)
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
         return rep
@@ -449,6 +451,20 @@ class Replayer:
             actions=actions_figure(t, A, self.ref["action_sample"], self.meta["action"]["layout"],
                                    Path(f"{base}__actions.png"), topic))
         return {k: Path(v).name for k, v in figs.items()}
+
+
+def _caution_object(rep: dict) -> None:
+    """A prediction for a log whose gripper held an object outside the training dice says so: the open-loop misses
+    are counted with the training dice's tolerance, which a smaller object does not leave (docs/decisions.md,
+    2026-12-23)."""
+    pred, obj = rep["prediction"], rep["object"]
+    if not obj.get("outside_training") or pred.get("predicted_success") is None:
+        return
+    lo, hi = obj["trained_edge_m"]
+    why = (f"the log's gripper held an object of about {obj['edge_m'] * 1000:.0f} mm, outside the "
+           f"{lo * 1000:g}-{hi * 1000:g} mm dice this policy was trained on: the misses are counted with the training "
+           "dice's tolerance, so trust the level less (a smaller object needs more precision than they ask)")
+    pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
 
 
 def _calibration_note(st: TopicSettings, intr: Optional[dict]) -> str:
