@@ -92,6 +92,17 @@ def test_policy_json_states_the_workspace_and_the_layouts(bundle):
     assert meta["action"]["layout"] == contract.ACTION.names
     assert meta["action"]["scale_from_normalized"] == pytest.approx(contract.action_scale().tolist())
     assert meta["env"]["max_episode_steps"] == meta["max_episode_steps"] == 12
+    # the dice it was trained on (full: object.dice_size), which a replay compares the log's grasped edge with
+    assert meta["object"]["dice_edge_m"] == [0.016, 0.025]
+
+
+def test_the_training_dice_follow_the_profile():
+    from s2r.config import EnvConfig
+    from s2r.export import object_json
+
+    assert object_json(EnvConfig(profile="light"))["dice_edge_m"] == [0.018, 0.022]
+    assert object_json(EnvConfig(profile="none"))["dice_edge_m"] == [contract.DICE_EDGE_M] * 2
+    assert object_json(EnvConfig(profile="full", axes="texture"))["dice_edge_m"] == [contract.DICE_EDGE_M] * 2
 
 
 def test_bundle_forward_keeps_the_tcp_above_the_floor(bundle):
