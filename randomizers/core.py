@@ -104,7 +104,8 @@ class Range:
 
     @property
     def bounds(self) -> tuple[float, float]:
-        return (self.low, self.high)
+        """The smallest and largest value it can draw (a choice's among its choices)."""
+        return (min(self.choices), max(self.choices)) if self.dist == "choice" else (self.low, self.high)
 
     def to_spec(self):
         if self.dist == "fixed":

@@ -175,11 +175,10 @@ def object_json(env: EnvConfig) -> dict:
     the object axis is off. A replay compares the edge a log's gripper closed on with them."""
     from s2r.randomizers.profiles import load_profile
 
-    axis = next(a for a in load_profile(env.profile, env.axes).axes if a.name == "object")
+    axis = load_profile(env.profile, env.axes).get("object")
     if not axis.enabled:
         return {"dice_edge_m": [contract.DICE_EDGE_M] * 2, "source": "the task's default dice (object axis off)"}
-    r = axis.ranges["dice_size"]
-    lo, hi = (min(r.choices), max(r.choices)) if r.dist == "choice" else r.bounds
+    lo, hi = axis.ranges["dice_size"].bounds
     return {"dice_edge_m": [float(lo), float(hi)], "source": f"profile {env.profile}: object.dice_size"}
 
 

@@ -43,6 +43,7 @@ def test_range_parsing_and_validation():
     x = r.sample(np.random.default_rng(0), 1000)
     assert x.min() >= -0.5 and x.max() <= 0.5
     assert Range.parse({"choice": ["a", "b"]}, "k").sample(np.random.default_rng(0)) in ("a", "b")
+    assert Range.parse({"choice": [3, 0, 4]}, "k").bounds == (0, 4) and Range.parse([1, 2], "k").bounds == (1.0, 2.0)
     with pytest.raises(ProfileError, match=r"lighting.ambient: min 0.5 > max 0.1"):
         Range.parse([0.5, 0.1], "lighting.ambient")
     with pytest.raises(ProfileError, match="negative std"):

@@ -84,7 +84,7 @@ def object_report(grasp: Optional[dict], meta: dict) -> dict:
     """What a replay says of the object the log's gripper held, against the edges the bundle was trained on."""
     trained = (meta.get("object") or {}).get("dice_edge_m")
     if grasp is None:
-        return dict(edge_m=None, trained_edge_m=trained,
+        return dict(edge_m=None, messages=0, trained_edge_m=trained, outside_training=None,
                     note="the log's fingers never held anything (or it names no finger joints): size unknown")
     out = dict(**grasp, trained_edge_m=trained, outside_training=None)
     if trained is None:
