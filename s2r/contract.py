@@ -187,6 +187,9 @@ def vertical_fov(diag_fov_deg: float, aspect: float) -> float:
 
 
 HAND_CAMERA_FOVY = vertical_fov(COLOR_DIAG_FOV_DEG, COLOR_ASPECT)  # ~0.605 rad (34.7 deg)
+CAMERA_MOUNT = ((0.0, 0.05639, -0.00305), (3.14159, 3.14159, 0.0))
+"""the colour camera's optical frame (x right, y down, z along the view) on the end effector link, as the URDF
+states it (``camera_color_frame_joint``); the agent mounts the simulated camera on that link"""
 
 
 # ---------------------------------------------------------------------------------------------- kinematics
@@ -227,15 +230,54 @@ def _quat_wxyz(m: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def tcp_pose(arm_q) -> np.ndarray:
-    """The tcp pose (x y z qw qx qy qz, base frame; w >= 0) for the 7 arm joint angles (rad)."""
-    t = np.eye(4)
-    for (xyz, rpy), q in zip(ARM_CHAIN, np.asarray(arm_q, np.float64)):
-        c, s = np.cos(q), np.sin(q)
-        t = t @ _origin(xyz, rpy) @ np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+def _joint_turns(q: np.ndarray) -> np.ndarray:
+    """[N] angles -> [N, 4, 4] turns about z."""
+    c, s = np.cos(q), np.sin(q)
+    t = np.zeros((len(q), 4, 4))
+    t[:, 0, 0], t[:, 0, 1], t[:, 1, 0], t[:, 1, 1], t[:, 2, 2], t[:, 3, 3] = c, -s, s, c, 1.0, 1.0
+    return t
+
+
+def tcp_transforms(arm_q) -> np.ndarray:
+    """[N, 4, 4] tcp poses in the base frame for [N, 7] arm joint angles (rad): the chain, batched."""
+    q = np.asarray(arm_q, np.float64).reshape(-1, len(ARM_CHAIN))
+    t = np.broadcast_to(np.eye(4), (len(q), 4, 4))
+    for i, (xyz, rpy) in enumerate(ARM_CHAIN):
+        t = t @ _origin(xyz, rpy) @ _joint_turns(q[:, i])
     for xyz, rpy in TCP_CHAIN:
         t = t @ _origin(xyz, rpy)
+    return t
+
+
+def tcp_pose(arm_q) -> np.ndarray:
+    """The tcp pose (x y z qw qx qy qz, base frame; w >= 0) for the 7 arm joint angles (rad)."""
+    t = tcp_transforms(arm_q)[0]
     return np.concatenate([t[:3, 3], _quat_wxyz(t[:3, :3])]).astype(np.float32)
+
+
+def quat_matrix(q) -> np.ndarray:
+    """[N, 4] quaternions (w, x, y, z) -> [N, 3, 3] rotation matrices."""
+    q = np.asarray(q, np.float64).reshape(-1, 4)
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
+def camera_poses(tcp_poses) -> tuple[np.ndarray, np.ndarray]:
+    """The wrist camera's optical frame for [N, 7] tcp poses: ([N, 3, 3] rotations base <- optical, [N, 3] centres),
+    the mount as the URDF states it (CAMERA_MOUNT on the end effector link, the tcp TCP_CHAIN's last step beyond it)."""
+    p = np.asarray(tcp_poses, np.float64).reshape(-1, 7)
+    tcp_cam = np.linalg.inv(_origin(*TCP_CHAIN[-1])) @ _origin(*CAMERA_MOUNT)
+    r = quat_matrix(p[:, 3:])
+    return r @ tcp_cam[:3, :3], p[:, :3] + r @ tcp_cam[:3, 3]
+
+
+def camera_matrix(size: int, fovy: float = HAND_CAMERA_FOVY) -> np.ndarray:
+    """The pinhole intrinsics of the square wrist image the policy sees (pixel centres at integer coordinates)."""
+    f = size / 2 / np.tan(fovy / 2)
+    c = (size - 1) / 2
+    return np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
 
 
 def state_vector(qpos: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
@@ -261,6 +303,7 @@ def action_json(control_mode: str, decision_period_s: float) -> dict:
     }
 
 
-__all__ = ["ACTION", "CAMERA", "DICE_EDGE_M", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "HOLDING_OPENING_M", "JOINTS",
+__all__ = ["ACTION", "CAMERA", "CAMERA_MOUNT", "DICE_EDGE_M", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "HOLDING_OPENING_M", "JOINTS",
            "JOINT_ALIASES", "Layout", "PAD_SQUEEZE_M", "PRIV", "REACH", "STATE", "TCP_FLOOR", "action_json",
-           "action_scale", "normalize_ee_delta", "state_vector", "tcp_pose", "workspace_json"]
+           "action_scale", "camera_matrix", "camera_poses", "normalize_ee_delta", "quat_matrix", "state_vector",
+           "tcp_pose", "tcp_transforms", "workspace_json"]

@@ -367,3 +367,35 @@ def test_the_per_policy_headline_matches_each_mix_to_the_common_scale_and_calibr
                                                           tta_premature_close_fraction=0.0)})
     x = 7 * 0.35 / 5
     assert out["predicted_success"] == pytest.approx(cal["intercept"] + cal["slope"] * x)
+
+
+def test_the_blend_headline_averages_the_mix_and_the_virtual_loop_within_each_policy():
+    """summarize(headline=BLEND): per policy, its mix and the virtual loop z-scored over its pairs and averaged, on
+    the common mix's scale; where each alone misorders one pair of looks and the other does not, the blend orders
+    them all. Its calibration keeps the constants, with which a replay's log gap gives the same value."""
+    from s2r.gap.calibration import BLEND, blend_value, gap_values, predicted_success, summarize
+
+    success = [0.9, 0.8, 0.6, 0.5, 0.3, 0.2]
+    pairs = _phase_pairs("p", success, late=[0.10, 0.30, 0.20, 0.40, 0.50, 0.60], early=[0.0] * 6)
+    loop = [0.2, 0.3, 0.4, 0.5, 0.65, 0.6]  # the mix swaps the 2nd and 3rd looks, the loop the 5th and 6th
+    for p, v in zip(pairs, loop):
+        p["gap"]["virtual_loop"] = v
+    res = summarize(pairs, headline=BLEND)
+    h = res["headline"]
+    assert h["metric"] == BLEND and h["fixed_in_advance"] and h["mix_per_policy"] == {"p": 2}
+    assert res["metrics"]["phase_mix_2"]["spearman_within"]["p"] > -1.0
+    assert res["metrics"]["virtual_loop"]["spearman_within"]["p"] > -1.0
+    assert h["spearman_within"]["p"] == pytest.approx(-1.0)
+    mix = np.array([p["gap"]["phase_mix_2"] for p in res["pairs"]])
+    z = ((mix - mix.mean()) / mix.std() + (np.array(loop) - np.mean(loop)) / np.std(loop)) / 2
+    want = mix.mean() + mix.std() * z / z.std()
+    assert [p["gap"][BLEND] for p in res["pairs"]] == pytest.approx(want)
+    cal = res["calibrations"]["p"]
+    assert cal["metric"] == BLEND and cal["blend"]["k"] == 2
+    gap = {"open_loop_error": dict(late_tta_graded_pad_miss=0.35, early_tta_graded_pad_miss=0.0,
+                                   tta_premature_close_fraction=0.0), "virtual_loop": {"score": 0.45}}
+    x = blend_value(gap_values(gap), cal["blend"])
+    out = predicted_success(cal, gap)
+    assert out["predicted_success"] == pytest.approx(np.clip(cal["intercept"] + cal["slope"] * x, 0, 1))
+    # a log the loop could not re-drive has no blend: the calibration's fallback or a note, never a number from half
+    assert blend_value(gap_values({"open_loop_error": gap["open_loop_error"]}), cal["blend"]) is None

@@ -452,6 +452,7 @@ def test_the_logs_joint_states_give_the_policy_the_robots_own_state(bundle, tmp_
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(plain), "--out", str(tmp_path / "o2"), "--no-figures")
     (t,) = json.loads((tmp_path / "o2" / "report.json").read_text())["files"][0]["topics"]
     assert t["state"].startswith("unknown, sim mean used")
+    assert "virtual_loop" not in t["gap"]  # nothing to re-drive without the commands and the robot's poses
 
 
 def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle, tmp_path):
@@ -470,6 +471,8 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
     assert ol["frames"] >= 2 and ol["mean"] < 0.01 * 2, ol
     # the pad misses need the tcp's orientation, which the logged joint states give on every frame
     assert ol["miss_fraction"] == 0.0 and ol["pad_miss_fraction"] == 0.0, ol
+    # re-driven by the policy that drove it, the log's episodes end where they ended: no offset ever collects
+    assert t["gap"]["virtual_loop"] == dict(score=0.0, success=1.0, never_closed=0.0, episodes=2)
 
 
 def test_the_object_the_gripper_held_is_measured_against_the_training_dice(bundle, tmp_path):

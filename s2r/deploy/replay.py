@@ -38,6 +38,9 @@ class ReplayConfig:
     tta: bool = True
     """ask the policy again on two perturbed copies of each frame (pixel noise, a dimmer exposure) and report how
     often its action moves (the gap's ``tta``: label-free, policy-sensitive); three times the inference"""
+    virtual_loop: bool = True
+    """where the log has commanded actions and joint states, re-drive its episodes with the policy on frames warped
+    to where it would have gone (the gap's ``virtual_loop``: s2r.gap.virtual_loop); a few seconds a 600-frame log"""
     max_frames: int = 0
     """stop each topic after this many frames (0: all)"""
     rerun: Optional[Path] = None

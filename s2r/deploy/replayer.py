@@ -26,6 +26,9 @@ from .reader import LogError, camera_info, classify, info_topic_for, iter_messag
 
 ACTION_TOPIC = "/s2r/policy_action"
 OOD_TOPIC = "/s2r/ood_score"
+VIRTUAL_LOOP_MAX_FRAMES = 8192
+"""the frames a topic keeps for the virtual loop (s2r.gap.virtual_loop; 12 KB each at 64 px, 100 MB at most): a
+longer log's episodes are re-driven on its first ones"""
 
 
 @dataclass
@@ -65,6 +68,10 @@ class TopicAccumulators:
     """per frame, the tcp orientation (w x y z) that state holds; NaN where the sim mean was used"""
     tta_actions: list = field(default_factory=list)
     """per batch, [frames, views, action]: the actions on the perturbed copies (s2r.gap.metrics.tta_views)"""
+    kept: list = field(default_factory=list)
+    """per batch, the adapted frames: the virtual loop's input, where the log has commanded actions and joint states
+    (up to VIRTUAL_LOOP_MAX_FRAMES)"""
+    kept_frames: int = 0
 
     def fail(self, e: Exception) -> None:
         self.failed_frames += 1
@@ -141,6 +148,8 @@ class Replayer:
         """a RerunLog (--rerun), fed each batch"""
         self.joints = JointTrack()
         """the current log's JointState (a new one per file)"""
+        self.keep_frames = False
+        """whether the current log can be re-driven (it has commanded actions and joint states): its frames are kept"""
 
     # ------------------------------------------------------------------ per frame
     def _decode_adapt(self, st: TopicSettings, m, intr):
@@ -225,6 +234,10 @@ class Replayer:
         feats, acts = feats.numpy(), acts.numpy()
         if self.cfg.tta:
             acc.tta_actions.append(self._tta(imgs, torch.from_numpy(states), [t for t, _ in times]))
+        room = VIRTUAL_LOOP_MAX_FRAMES - acc.kept_frames if self.keep_frames else 0
+        if room > 0:
+            acc.kept.append(imgs[:room].copy())
+            acc.kept_frames += min(room, len(imgs))
         acc.feats.append(feats)
         acc.actions.append(acts)
         acc.color.update(imgs[..., :3])
@@ -269,6 +282,7 @@ class Replayer:
         action_topics = [t for t, s in sc.topics.items() if classify(s) == "action"]
         joint_topics = [t for t, s in sc.topics.items() if classify(s) == "joint_state"]
         self.joints = JointTrack()
+        self.keep_frames = bool(self.cfg.virtual_loop and action_topics and joint_topics)
         states = {t: TopicState(TopicSettings(t, s, classify(s), info_topic=info_topic_for(t, info_topics)))
                   for t, s in images.items()}
         for ts in states.values():
@@ -383,6 +397,8 @@ class Replayer:
         gap["ood"] = dict(mean=float(ood.mean()), max=float(ood.max()), fraction_over_1=float((ood > 1).mean()))
         V = np.concatenate(acc.tta_actions) if acc.tta_actions else None  # [frames, views, action], as A
         gap["open_loop_error"] = self._open_loop(acc, A, V, logged, joint_state_msgs, names)
+        if acc.kept and logged:
+            gap["virtual_loop"] = self._virtual_loop(acc, logged)
         if V is not None:
             from s2r.gap.metrics import tta_frame_stats, tta_summary
 
@@ -412,18 +428,13 @@ class Replayer:
             note = (f"{joint_state_msgs} JointState messages but no logged action topic; open-loop action error "
                     "needs the commanded actions") if joint_state_msgs else "no logged action topic"
             return dict(note=note)
-        keys = np.array(sorted(logged))
-        times = np.asarray(acc.times[-len(A):], np.int64)
-        idx = np.clip(np.searchsorted(keys, times), 0, len(keys) - 1)
-        # the action logged with this frame (within 50 ms); an episode's last frame has none
-        near = np.abs(keys[idx] - times) <= 50_000_000
+        L, near = _logged_rows(logged, acc.times[-len(A):], A.shape[1])
         if not near.any():
             return dict(note=f"{len(logged)} logged actions, none within 50 ms of a frame")
         from s2r.gap.metrics import CLOSING_SLACK_M, MISS_TOLERANCE_M, REL_TOLERANCE, open_loop_agreement
 
-        L = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :A.shape[1]]
         quat = np.asarray(acc.tcp_quat[-len(A):], np.float64)[near]
-        ole = open_loop_agreement(A[near], L, self.scale, tcp_quat=quat, views=None if V is None else V[near])
+        ole = open_loop_agreement(A[near], L[near], self.scale, tcp_quat=quat, views=None if V is None else V[near])
         return {**ole, "per_dim": dict(zip(names, ole["per_dim"].tolist())), "frames": int(near.sum()),
                 "note": "|policy - logged action| / action scale (normalized units: the range is 2); a miss: tcp "
                         f"target off by > {MISS_TOLERANCE_M * 100:g} cm or the gripper decision differs; slide_*: "
@@ -435,6 +446,27 @@ class Replayer:
                         f"{CLOSING_SLACK_M * 100:.2g} cm along the closing axis), on the frames with joint states; "
                         "premature_close_fraction: the frames the log keeps the gripper open on, the slide's "
                         "excepted, where the policy closes it (tta_: or a perturbed copy does)"}
+
+    def _virtual_loop(self, acc: TopicAccumulators, logged: dict) -> dict:
+        """The log's episodes re-driven by the policy (s2r.gap.virtual_loop) on the frames kept, with the states of
+        the whole log's joint states (a batch's last frames may precede their JointState in the file); an episode
+        with a frame they do not reach is left out (its state would be the sim mean's, not a pose)."""
+        from s2r.gap.virtual_loop import virtual_loop
+
+        imgs = np.concatenate(acc.kept)
+        times = acc.times[:len(imgs)]
+        states, lags = self.joints.states(times, self.state.numpy())
+        L, _ = _logged_rows(logged, times, self.scale.shape[0])
+        L[lags < 0] = np.nan
+
+        def act(im: np.ndarray, st: np.ndarray) -> np.ndarray:
+            with torch.no_grad(), torch.jit.optimized_execution(False):
+                return self.p.module.features_and_action(torch.from_numpy(im), torch.from_numpy(st))[1].numpy()
+
+        out = virtual_loop(act, imgs, states, L, np.asarray(times, np.int64))
+        if len(imgs) < acc.frames:
+            out["note"] = f"re-driven on the first {len(imgs)} of {acc.frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
+        return out
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure
@@ -451,6 +483,19 @@ class Replayer:
             actions=actions_figure(t, A, self.ref["action_sample"], self.meta["action"]["layout"],
                                    Path(f"{base}__actions.png"), topic))
         return {k: Path(v).name for k, v in figs.items()}
+
+
+def _logged_rows(logged: dict, times, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """The action logged with each frame (within 50 ms; an episode's last frame has none): ([frames, width], NaN
+    where none; whether one was)."""
+    keys = np.array(sorted(logged))
+    t = np.asarray(times, np.int64)
+    idx = np.clip(np.searchsorted(keys, t), 0, len(keys) - 1)
+    near = np.abs(keys[idx] - t) <= 50_000_000
+    rows = np.full((len(t), width), np.nan)
+    if near.any():
+        rows[near] = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :width]
+    return rows, near
 
 
 def _caution_object(rep: dict) -> None:

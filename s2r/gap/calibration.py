@@ -90,6 +90,13 @@ fold (leave_one_domain_out_per_policy). Its value in a pair's gap is the policy'
 common mix's mean and sd over that policy's own pairs: the order within a policy and its own line are the mix's,
 and the figures across policies (Pearson pooled, MMRV) compare every policy on the common mix's scale"""
 
+BLEND = "phase_mix_virtual_blend"
+"""the headline that averages, per policy, its PER_POLICY mix and the virtual loop (``virtual_loop``: the grasp
+where the policy would have gone, s2r.gap.virtual_loop), each z-scored over the policy's calibration domains; the
+average re-standardized and mapped onto the common mix's mean and sd there, as PER_POLICY's value is. The misses at
+the expert's poses and the grasp off them err on different looks (docs/decisions.md, 2026-12-23 night). A policy's
+calibration keeps the constants (``blend``), so a replay computes the value from a log's gap"""
+
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
            "slide_miss_fraction", "pad_miss_fraction", "late_pad_miss_fraction",
@@ -98,14 +105,16 @@ METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_err
            *(f"weighted_pad_excess_{w}" for w in EARLY_WEIGHTS),
            "tta_miss_fraction", "tta_shift", *(f"weighted_tta_pad_miss_{w}" for w in EARLY_WEIGHTS),
            *(f"weighted_tta_graded_pad_miss_{w}" for w in EARLY_WEIGHTS),
-           *(f"tta_late_pad_{w}" for w in LATE_WEIGHTS), *(f"graded_0.4_close_{w}" for w in CLOSE_WEIGHTS))
+           *(f"tta_late_pad_{w}" for w in LATE_WEIGHTS), *(f"graded_0.4_close_{w}" for w in CLOSE_WEIGHTS),
+           "virtual_loop")
 """the candidates; the last of them: the test-time augmentation's own share of moved decisions (label-free), and the
 weighted pad misses counted robustly: a frame misses where the policy's action on it or on a perturbed copy misses
 (s2r.gap.metrics.open_loop_agreement's ``views``): a camera off its calibration makes steady errors that the closed
 loop's next look corrects, a dark room decisions that a little noise turns, and the plain pad misses rank the two
 the wrong way round (docs/decisions.md, 2026-12-21); and the robust misses *graded* (half a miss beyond the pads'
 tolerance, a whole one beyond twice it), which keep ordering the looks of a policy that misses nearly everywhere;
-the turned decisions beside the plain late pad misses (LATE_WEIGHTS); and the premature closes (CLOSE_WEIGHTS)"""
+the turned decisions beside the plain late pad misses (LATE_WEIGHTS); the premature closes (CLOSE_WEIGHTS); and the
+virtual loop's grasps (s2r.gap.virtual_loop)"""
 
 
 def gap_values(gap: dict) -> dict:
@@ -127,7 +136,8 @@ def gap_values(gap: dict) -> dict:
              early_tta_graded_pad_miss=ole.get("early_tta_graded_pad_miss"),
              premature_close_fraction=ole.get("premature_close_fraction"),
              tta_premature_close_fraction=ole.get("tta_premature_close_fraction"),
-             tta_miss_fraction=tta.get("miss_fraction"), tta_shift=tta.get("shift_m"))
+             tta_miss_fraction=tta.get("miss_fraction"), tta_shift=tta.get("shift_m"),
+             virtual_loop=(gap.get("virtual_loop") or {}).get("score"))
     return add_derived(v)
 
 
@@ -175,6 +185,8 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
     if calibration is None:
         return dict(predicted_success=None, note="this bundle has no calibration.json: run `s2r transfer` with it")
     values = gap_values(gap)
+    if calibration.get("blend") is not None:
+        values[BLEND] = blend_value(values, calibration["blend"])
     fb = calibration.get("fallback")
     if values.get(calibration["metric"]) is None and fb is not None:
         needs = "the commanded actions" + (" and the joint states" if needs_joint_states(calibration["metric"]) else "")
@@ -188,7 +200,7 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
 def needs_joint_states(metric: str) -> bool:
     """Whether a metric counts misses on the gripper's axes, which the log's joint states give (the pad misses and
     everything built on them: the graded misses, the close family, the phase mixes)."""
-    return "pad_" in metric or metric.startswith(("graded_", "phase_mix_"))
+    return "pad_" in metric or metric.startswith(("graded_", "phase_mix_")) or metric == "virtual_loop"
 
 
 def _validated(cal: dict, out: dict) -> dict:
@@ -360,25 +372,65 @@ def choose_mix(pairs: list[dict]) -> int:
     return min(PHASE_MIX, key=lambda k: (rho(k), abs(k - PHASE_MIX_COMMON)))
 
 
-def leave_one_domain_out_per_policy(pairs: list[dict]) -> dict:
+def leave_one_domain_out_per_policy(pairs: list[dict], blend: bool = False) -> dict:
     """The PER_POLICY loop: each domain held out in turn, each policy's share chosen on its own other pairs
-    (choose_mix) and its line (with the pooled line on that mix nested) fitted there. Returns the picks ({domain:
-    {policy: k}}), each pair's prediction, and each policy's share (``mixes``: the one picked in most of its folds,
-    ties to the nearer PHASE_MIX_COMMON)."""
+    (choose_mix) and its line (with the pooled line on that mix nested) fitted there. ``blend``: the BLEND loop,
+    each policy's constants (blend_norm) also taken from its other pairs, and the lines fitted on the blend. Returns
+    the picks ({domain: {policy: k}}), each pair's prediction, and each policy's share (``mixes``: the one picked in
+    most of its folds, ties to the nearer PHASE_MIX_COMMON)."""
     picks, preds = {}, []
+    policies = sorted({p["policy"] for p in pairs})
     for dom in sorted({p["domain"] for p in pairs}):
-        train = [p for p in pairs if p["domain"] != dom]
-        picks[dom], pooled = {}, {}  # the fold's pooled line on each share its policies pick, fitted once
-        for p in (q for q in pairs if q["domain"] == dom):
-            k = picks[dom][p["policy"]] = choose_mix([q for q in train if q["policy"] == p["policy"]])
-            if k not in pooled:
-                pooled[k] = fit(train, mix_name(k))
-            preds.append(_held_out(p, train, mix_name(k), pooled[k]))
+        train, held = [p for p in pairs if p["domain"] != dom], [p for p in pairs if p["domain"] == dom]
+        ks = {pol: choose_mix([q for q in train if q["policy"] == pol]) for pol in policies}
+        picks[dom] = {p["policy"]: ks[p["policy"]] for p in held}
+        if blend:
+            norms = {pol: blend_norm([q for q in train if q["policy"] == pol], ks[pol]) for pol in policies}
+            fold = _blended(train, norms)
+            line = fit(fold, BLEND)
+            preds += [_held_out(p, fold, BLEND, line) for p in _blended(held, norms)]
+            continue
+        pooled = {k: fit(train, mix_name(k)) for k in {ks[p["policy"]] for p in held}}  # once per share picked
+        preds += [_held_out(p, train, mix_name(ks[p["policy"]]), pooled[ks[p["policy"]]]) for p in held]
     mixes = {}
-    for pol in sorted({p["policy"] for p in pairs}):
+    for pol in policies:
         counts = Counter(f[pol] for f in picks.values() if pol in f)
         mixes[pol] = min(counts, key=lambda k: (-counts[k], abs(k - PHASE_MIX_COMMON)))
     return dict(picks=picks, predictions=preds, mixes=mixes)
+
+
+def blend_norm(pairs: list[dict], k: int) -> dict | None:
+    """One policy's BLEND constants from its pairs (its calibration domains): the mean and sd of its mix (share k),
+    of the virtual loop, of the two z-scores' average and of the common mix; None with fewer than 3 pairs that have
+    them all, or no spread in the mix, the loop or their average."""
+    names = (mix_name(k), "virtual_loop", mix_name(PHASE_MIX_COMMON))
+    have = [p for p in pairs if all(p["gap"].get(m) is not None and np.isfinite(p["gap"][m]) for m in names)]
+    if len(have) < 3:
+        return None
+    m, v, c = (np.array([p["gap"][n] for p in have], float) for n in names)
+    if m.std() == 0 or v.std() == 0:
+        return None
+    z = ((m - m.mean()) / m.std() + (v - v.mean()) / v.std()) / 2
+    if z.std() == 0:
+        return None
+    return dict(k=k, mix=[float(m.mean()), float(m.std())], virtual_loop=[float(v.mean()), float(v.std())],
+                z_sd=float(z.std()), common=[float(c.mean()), float(c.std())])
+
+
+def blend_value(values: dict, norm: dict | None) -> float | None:
+    """A gap's BLEND value under one policy's constants (blend_norm); None where it lacks the mix or the loop."""
+    if norm is None:
+        return None
+    m, v = values.get(mix_name(norm["k"])), values.get("virtual_loop")
+    if m is None or v is None:
+        return None
+    z = ((m - norm["mix"][0]) / norm["mix"][1] + (v - norm["virtual_loop"][0]) / norm["virtual_loop"][1]) / 2
+    return float(norm["common"][0] + norm["common"][1] * z / norm["z_sd"])
+
+
+def _blended(pairs: list[dict], norms: dict) -> list[dict]:
+    """Copies of ``pairs`` with their BLEND value under their policy's constants."""
+    return [dict(p, gap={**p["gap"], BLEND: blend_value(p["gap"], norms.get(p["policy"]))}) for p in pairs]
 
 
 def add_matched(pairs: list[dict], mixes: dict) -> None:
@@ -453,12 +505,12 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 
 def check_headline(headline: str | None, metrics=METRICS) -> None:
     """A headline fixed in advance must be one of the candidates: a ValueError that names them otherwise."""
-    if headline is not None and headline != PER_POLICY and headline not in metrics:
+    if headline is not None and headline not in (PER_POLICY, BLEND) and headline not in metrics:
         import difflib
 
         near = difflib.get_close_matches(headline, metrics, n=3)
         raise ValueError(f"headline {headline!r} is not a gap metric; give one of the {len(metrics)} in "
-                         f"s2r.gap.calibration.METRICS or {PER_POLICY}"
+                         f"s2r.gap.calibration.METRICS, {PER_POLICY} or {BLEND}"
                          + (f" (nearest: {', '.join(near)})" if near else ""))
 
 
@@ -498,9 +550,9 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
     ceilings = rank_ceilings(pairs) if ceilings is None else ceilings
     scores = {m: metric_scores(pairs, m) for m in metrics}
     policies = sorted({p["policy"] for p in pairs})
-    if fixed == PER_POLICY:
-        lodo, metric_of = _per_policy_headline(pairs, scores)
-        headline, common = PER_POLICY, mix_name(PHASE_MIX_COMMON)
+    if fixed in (PER_POLICY, BLEND):
+        lodo, metric_of = _per_policy_headline(pairs, scores, blend=fixed == BLEND)
+        headline, common = fixed, mix_name(PHASE_MIX_COMMON)
     else:
         lodo = (leave_one_domain_out(pairs, metrics if fixed is None else (fixed,))
                 if len({p["domain"] for p in pairs}) > 1 else dict(picks={}, predictions=[]))
@@ -517,6 +569,9 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
                                                scores[metric_of[pol]], lodo["predictions"], pol, ceilings[pol]),
                               pooled_on[metric_of[pol]])
             for pol in policies}
+    for pol, norm in lodo.get("norms", {}).items():  # what a replay needs to compute the blend from a log's gap
+        if cals.get(pol) is not None:
+            cals[pol]["blend"] = norm
     made = [p["within_10"] for p in lodo["predictions"] if p["predicted"] is not None]
     # a refusal (the held-out gap outside the range the other domains calibrated) counts as a miss in
     # lodo_within_10; how many there were, and how the predictions that were made fared, beside it
@@ -537,16 +592,23 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
 
-def _per_policy_headline(pairs: list[dict], scores: dict) -> tuple[dict, dict]:
+def _per_policy_headline(pairs: list[dict], scores: dict, blend: bool = False) -> tuple[dict, dict]:
     """The PER_POLICY loop on these pairs ({"mixes": each policy's share} with its picks and predictions), each
     pair's PER_POLICY value added (add_matched), and {policy: its mix's metric}; ``scores`` gains PER_POLICY's and
-    every mix's."""
+    every mix's. ``blend``: the BLEND loop, each pair's BLEND value added under its policy's constants over all its
+    pairs (``norms`` in the loop's dict), and {policy: BLEND}."""
     policies = sorted({p["policy"] for p in pairs})
-    lodo = (leave_one_domain_out_per_policy(pairs) if len({p["domain"] for p in pairs}) > 1 else
+    lodo = (leave_one_domain_out_per_policy(pairs, blend) if len({p["domain"] for p in pairs}) > 1 else
             dict(picks={}, predictions=[], mixes={pol: PHASE_MIX_COMMON for pol in policies}))
     add_matched(pairs, lodo["mixes"])
     scores.update({m: metric_scores(pairs, m) for m in (*map(mix_name, PHASE_MIX), PER_POLICY)})
-    return lodo, {pol: mix_name(k) for pol, k in lodo["mixes"].items()}
+    if not blend:
+        return lodo, {pol: mix_name(k) for pol, k in lodo["mixes"].items()}
+    lodo["norms"] = {pol: blend_norm([p for p in pairs if p["policy"] == pol], k) for pol, k in lodo["mixes"].items()}
+    for p in pairs:
+        p["gap"][BLEND] = blend_value(p["gap"], lodo["norms"][p["policy"]])
+    scores[BLEND] = metric_scores(pairs, BLEND)
+    return lodo, {pol: BLEND for pol in policies}
 
 
 def summarize(pairs: list[dict], metrics=METRICS, headline: str | None = None) -> dict:
@@ -610,8 +672,9 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
     return dict(cal, envelope=envelope(pairs if cal.get("borrowed") else mine, metrics))
 
 
-__all__ = ["EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
-           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "add_derived", "add_matched", "check_headline", "choose",
+__all__ = ["BLEND", "EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
+           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "add_derived", "add_matched", "blend_norm", "blend_value",
+           "check_headline", "choose",
            "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
            "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "needs_joint_states", "no_gap_baseline",
            "policy_ceiling", "predict", "predicted_success", "rank_bar_ceiling", "rank_ceilings", "rank_score",

@@ -27,6 +27,7 @@ from typing import Optional
 
 import numpy as np
 
+from s2r import contract
 from s2r.contract import GRIPPER
 
 
@@ -219,13 +220,10 @@ def pad_error_ratio(err_base: np.ndarray, tcp_quat: np.ndarray, tolerance_m: flo
     """Per frame, the error on the gripper's axes over what the fingers tolerate along each (pad_misses), the
     largest of the three: above 1 a pad miss. Its log2 beyond 1 is the *pad excess*: a miss fraction saturates for
     a policy that misses on every frame in every look; how far it misses still orders its looks."""
-    w, x, y, z = np.asarray(tcp_quat, np.float64).T
     # the tcp's axes in the base frame (the columns of its rotation matrix), then the error along each
-    ax = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], 1)
-    ay = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], 1)
-    az = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], 1)
+    axes = contract.quat_matrix(tcp_quat)
     e = np.asarray(err_base, np.float64)
-    ex, ey, ez = (np.abs((e * a).sum(1)) for a in (ax, ay, az))
+    ex, ey, ez = (np.abs((e * axes[:, :, i]).sum(1)) for i in range(3))
     return np.maximum(np.maximum(ex, ez) / tolerance_m, ey / CLOSING_SLACK_M)
 
 
