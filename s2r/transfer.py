@@ -59,8 +59,9 @@ class TransferConfig:
     """a headline metric fixed in advance (one of s2r.gap.calibration.METRICS, chosen on earlier tables): every
     leave-one-domain-out fold calibrates it instead of choosing one, so the verdict tests that choice on new
     policies or domains; or ``phase_mix_per_policy`` (s2r.gap.calibration.PER_POLICY): the graded misses with the
-    approach's share chosen per policy, fold by fold, and each bundle calibrated on its own share. Default: chosen
-    fold by fold on this table"""
+    approach's share chosen per policy, fold by fold, and each bundle calibrated on its own share; or
+    ``phase_mix_virtual_blend`` (s2r.gap.calibration.BLEND): that share's mix averaged with the virtual loop within
+    each policy. Default: chosen fold by fold on this table"""
 
 
 def _names(policies: list[Path]) -> list[str]:

@@ -297,6 +297,13 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     if mixed["calibrations"]["policy"] is None:  # the earlier table's calibration is kept, and the run says so
         assert "left as it was" in r.stdout and json.loads((pol / "calibration.json").read_text()) == cal
     assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
+    # the blend of the mix and the virtual loop, fixed in advance: every gap log was re-driven by the policy
+    r = run_cli(*args, "--headline", "phase_mix_virtual_blend", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    blended = json.loads((out / "transfer.json").read_text())
+    assert blended["headline"]["metric"] == "phase_mix_virtual_blend"
+    assert all(p["gap"]["virtual_loop"] is not None for p in blended["pairs"])
+    assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
     # scripts/bench_topup.py tops a pair up in the domain the table ran: a domain file by its path (its name is no
     # profile), on the seeds after the pair's own
     sys.path.insert(0, str(ROOT / "scripts"))
