@@ -169,7 +169,10 @@ def markdown_report(report: dict) -> str:
              "simulated frames than 99% of them do. **Action W1** is how far the actions on real frames are "
              "distributed from those on simulated frames, in sim standard deviations. **TTA misses** is how often the "
              "policy's action moves by more than 1 cm (or its gripper decision flips) when the frame is given a "
-             "little pixel noise or a dimmer exposure: a look it reads near the edge of what it knows.", ""]
+             "little pixel noise or a dimmer exposure: a look it reads near the edge of what it knows. **Virtual "
+             "grasps**: where the log has the commanded actions and the robot's joint states, each episode driven "
+             "again by the policy on the frames warped to where it would have gone, and the share of its grasps "
+             "within the pads' tolerance of the logged one (it orders looks; it is no success rate).", ""]
     for e in report.get("errors", []):
         lines += [f"- **{e['file']}**: {e['error']}"]
     for f in report["files"]:
@@ -177,7 +180,7 @@ def markdown_report(report: dict) -> str:
         if f.get("truncated"):
             lines += [f"**Truncated**: read up to the cut ({f.get('truncation')}).", ""]
         lines += ["| topic | encoding | frames | failed | Fréchet (sim baseline) | KID | OOD mean / >1 | action W1 | "
-                  "TTA misses |", "|---|---|---|---|---|---|---|---|---|"]
+                  "TTA misses | virtual grasps |", "|---|---|---|---|---|---|---|---|---|---|"]
         for t in f["topics"]:
             g = t.get("gap")
             if g:
@@ -185,11 +188,11 @@ def markdown_report(report: dict) -> str:
                              f"{_num(g['frechet'], 2)} ({_num(g['frechet_sim_baseline'], 2)}) | {_num(g['kid'], 4)} | "
                              f"{g['ood']['mean']:.2f} / {g['ood']['fraction_over_1']:.0%} | "
                              f"{g['actions']['mean_w1_over_sim_std']:.2f} | "
-                             f"{_pct((g.get('tta') or {}).get('miss_fraction'))} |")
+                             f"{_pct((g.get('tta') or {}).get('miss_fraction'))} | {_virtual(g.get('virtual_loop'))} |")
             else:
                 why = t.get("error") or (t.get("depth") or {}).get("note", "")
                 lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | {why} "
-                             "| | | | |")
+                             "| | | | | |")
         for t in f["topics"]:
             pred = t.get("prediction") or {}
             if pred.get("predicted_success") is not None:
@@ -206,6 +209,14 @@ def markdown_report(report: dict) -> str:
                 lines += ["", f"### `{t['topic']}`", "", f"Crop: {t['crop']['note']}", ""]
                 lines += [f"![{k}]({v})" for k, v in t["figures"].items()]
     return "\n".join(lines) + "\n"
+
+
+def _virtual(v: dict | None) -> str:
+    if not v:
+        return "-"
+    if v.get("score") is None:
+        return v.get("note", "-")
+    return f"{v['success']:.0%} of {v['episodes']}"
 
 
 def _pct(x: float | None) -> str:
