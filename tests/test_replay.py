@@ -473,6 +473,12 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
     assert ol["miss_fraction"] == 0.0 and ol["pad_miss_fraction"] == 0.0, ol
     # re-driven by the policy that drove it, the log's episodes end where they ended: no offset ever collects
     assert t["gap"]["virtual_loop"] == dict(score=0.0, success=1.0, never_closed=0.0, episodes=2)
+    # in batches of 5 frames: each batch's last frame still has its JointState, logged just after it
+    r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "b"), "--no-figures",
+                "--batch", "5")
+    assert r.returncode == 0, r.stderr[-2000:]
+    (b,) = json.loads((tmp_path / "b" / "report.json").read_text())["files"][0]["topics"]
+    assert b["state"]["frames_without"] == 0 and b["gap"]["open_loop_error"] == ol
 
 
 def test_the_object_the_gripper_held_is_measured_against_the_training_dice(bundle, tmp_path):

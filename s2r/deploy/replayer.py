@@ -313,10 +313,12 @@ class Replayer:
                 ts.acc.fail(m.msg if isinstance(m.msg, Exception) else
                             LookupError(f"no decoder for {enc!r} messages of schema {m.schema!r}"))
                 continue
+            if len(ts.pending) >= self.cfg.batch or ts.pending_bytes >= self.cfg.batch_mb * 2**20:
+                # a full batch runs when the next frame comes, not as its last one does: the messages logged just
+                # after that frame (its JointState) are read by then
+                self._emit(writer, ts, self.flush(ts))
             ts.pending.append((m, self._calibration(ts.settings, m.msg, intr, info_topics), stamp_ns(m.msg) or m.log_time))
             ts.pending_bytes += 2 * len(m.raw)  # the message as read and as decoded
-            if len(ts.pending) >= self.cfg.batch or ts.pending_bytes >= self.cfg.batch_mb * 2**20:
-                self._emit(writer, ts, self.flush(ts))
         for ts in states.values():
             self._emit(writer, ts, self.flush(ts))
         bar.close()
