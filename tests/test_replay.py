@@ -478,7 +478,9 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
                 "--batch", "5")
     assert r.returncode == 0, r.stderr[-2000:]
     (b,) = json.loads((tmp_path / "b" / "report.json").read_text())["files"][0]["topics"]
-    assert b["state"]["frames_without"] == 0 and b["gap"]["open_loop_error"] == ol
+    bo = b["gap"]["open_loop_error"]  # the same decisions (a batch's size moves the floats in their last digits)
+    assert b["state"]["frames_without"] == 0 and bo["frames"] == ol["frames"] and bo["pad_miss_fraction"] == 0.0
+    assert bo["mean"] == pytest.approx(ol["mean"], rel=1e-3, abs=1e-6)
 
 
 def test_the_object_the_gripper_held_is_measured_against_the_training_dice(bundle, tmp_path):
