@@ -187,4 +187,9 @@ def test_the_contracts_forward_kinematics_is_the_simulators_tcp_pose():
         fk = contract.tcp_pose(q[:7].numpy())
         assert np.allclose(sim, fk, atol=2e-6), (sim, fk)
         assert fk[3] >= 0
+        # the wrist camera's optical frame from the tcp pose (the virtual loop's warp): the simulator's camera link
+        rot, centre = contract.camera_poses(fk[None])
+        cam = u.agent.camera_link.pose
+        assert np.allclose(centre[0], cam.p[0].numpy(), atol=2e-5)
+        assert np.allclose(rot[0], contract.quat_matrix(cam.q[0].numpy())[0], atol=2e-5)
     env.close()
