@@ -450,9 +450,9 @@ class Replayer:
                         "excepted, where the policy closes it (tta_: or a perturbed copy does)"}
 
     def _virtual_loop(self, acc: TopicAccumulators, logged: dict) -> dict:
-        """The log's episodes re-driven by the policy (s2r.gap.virtual_loop) on the frames kept, with the states of
-        the whole log's joint states (a batch's last frames may precede their JointState in the file); an episode
-        with a frame they do not reach is left out (its state would be the sim mean's, not a pose)."""
+        """The log's episodes re-driven by the policy (s2r.gap.virtual_loop) on the frames kept, each at the state
+        the whole log's joint states give it; an episode with a frame they do not reach is left out (its state would
+        be the sim mean's, not a pose)."""
         from s2r.gap.virtual_loop import virtual_loop
 
         imgs = np.concatenate(acc.kept)
