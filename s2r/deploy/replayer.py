@@ -69,8 +69,8 @@ class TopicAccumulators:
     tta_actions: list = field(default_factory=list)
     """per batch, [frames, views, action]: the actions on the perturbed copies (s2r.gap.metrics.tta_views)"""
     kept: list = field(default_factory=list)
-    """per batch, the adapted frames: the virtual loop's input, where the log has commanded actions and joint states
-    (up to VIRTUAL_LOOP_MAX_FRAMES)"""
+    """per batch, (the adapted frames, the states fed with them, their lags): the virtual loop's input, where the log
+    has commanded actions and joint states (up to VIRTUAL_LOOP_MAX_FRAMES)"""
     kept_frames: int = 0
 
     def fail(self, e: Exception) -> None:
@@ -236,7 +236,7 @@ class Replayer:
             acc.tta_actions.append(self._tta(imgs, torch.from_numpy(states), [t for t, _ in times]))
         room = VIRTUAL_LOOP_MAX_FRAMES - acc.kept_frames if self.keep_frames else 0
         if room > 0:
-            acc.kept.append(imgs[:room].copy())
+            acc.kept.append((imgs[:room], states[:room], lags[:room]))  # the batch's own arrays, not copied
             acc.kept_frames += min(room, len(imgs))
         acc.feats.append(feats)
         acc.actions.append(acts)
@@ -398,9 +398,11 @@ class Replayer:
         gap["actions"] = action_gap(A / self.scale, self.ref["action_sample"], names)
         gap["ood"] = dict(mean=float(ood.mean()), max=float(ood.max()), fraction_over_1=float((ood > 1).mean()))
         V = np.concatenate(acc.tta_actions) if acc.tta_actions else None  # [frames, views, action], as A
-        gap["open_loop_error"] = self._open_loop(acc, A, V, logged, joint_state_msgs, names)
-        if acc.kept and logged:
-            gap["virtual_loop"] = self._virtual_loop(acc, logged)
+        # the action logged with each frame, once for the open-loop scores and the virtual loop
+        rows = _logged_rows(logged, acc.times[-len(A):], A.shape[1]) if logged else None
+        gap["open_loop_error"] = self._open_loop(acc, A, V, rows, len(logged), joint_state_msgs, names)
+        if acc.kept and rows is not None:
+            gap["virtual_loop"] = self._virtual_loop(acc, rows[0])
         if V is not None:
             from s2r.gap.metrics import tta_frame_stats, tta_summary
 
@@ -424,15 +426,16 @@ class Replayer:
                     max_lag_ms=float(synced.max()) / 1e6,
                     note="arm joints by name (contract.JOINT_ALIASES), tcp pose by contract.tcp_pose")
 
-    def _open_loop(self, acc: TopicAccumulators, A: np.ndarray, V, logged: dict, joint_state_msgs: int,
+    def _open_loop(self, acc: TopicAccumulators, A: np.ndarray, V, rows, n_logged: int, joint_state_msgs: int,
                    names) -> dict:
-        if not logged:
+        """The open-loop scores against the logged actions (``rows``: _logged_rows of the frames; None without any)."""
+        if rows is None:
             note = (f"{joint_state_msgs} JointState messages but no logged action topic; open-loop action error "
                     "needs the commanded actions") if joint_state_msgs else "no logged action topic"
             return dict(note=note)
-        L, near = _logged_rows(logged, acc.times[-len(A):], A.shape[1])
+        L, near = rows
         if not near.any():
-            return dict(note=f"{len(logged)} logged actions, none within 50 ms of a frame")
+            return dict(note=f"{n_logged} logged actions, none within 50 ms of a frame")
         from s2r.gap.metrics import CLOSING_SLACK_M, MISS_TOLERANCE_M, REL_TOLERANCE, open_loop_agreement
 
         quat = np.asarray(acc.tcp_quat[-len(A):], np.float64)[near]
@@ -449,16 +452,15 @@ class Replayer:
                         "premature_close_fraction: the frames the log keeps the gripper open on, the slide's "
                         "excepted, where the policy closes it (tta_: or a perturbed copy does)"}
 
-    def _virtual_loop(self, acc: TopicAccumulators, logged: dict) -> dict:
+    def _virtual_loop(self, acc: TopicAccumulators, logged_rows: np.ndarray) -> dict:
         """The log's episodes re-driven by the policy (s2r.gap.virtual_loop) on the frames kept, each at the state
-        the whole log's joint states give it; an episode with a frame they do not reach is left out (its state would
-        be the sim mean's, not a pose)."""
+        it was given (``logged_rows``: the action logged with each frame, NaN where none); an episode with a frame
+        the log's joint states do not reach is left out (its state was the sim mean's, not a pose)."""
         from s2r.gap.virtual_loop import virtual_loop
 
-        imgs = np.concatenate(acc.kept)
+        imgs, states, lags = (np.concatenate(x) for x in zip(*acc.kept))
         times = acc.times[:len(imgs)]
-        states, lags = self.joints.states(times, self.state.numpy())
-        L, _ = _logged_rows(logged, times, self.scale.shape[0])
+        L = logged_rows[:len(imgs)].copy()
         L[lags < 0] = np.nan
 
         def act(im: np.ndarray, st: np.ndarray) -> np.ndarray:
