@@ -398,13 +398,15 @@ def test_shipped_domains_load_and_each_leaves_the_training_ranges():
     assert resolve("ray_traced")[2] == {"shader": "rt-fast"}
 
 
-def test_the_second_set_of_domains_loads_by_path_and_stays_out_of_the_default_set():
-    """Table U's looks (randomizers/domains/second_set/, docs/domains.md) load as files, each leaves `full`, and
-    none joins domain_names(): every command's default stays the shipped twelve that the earlier tables measured."""
+@pytest.mark.parametrize("folder,count", [("second_set", 6), ("camera_set", 3)])
+def test_the_further_sets_of_domains_load_by_path_and_stay_out_of_the_default_set(folder, count):
+    """Table U's looks (second_set) and check AA's camera miscalibrations (camera_set; docs/domains.md) load as
+    files, each leaves `full`, and none joins domain_names(): every command's default stays the shipped twelve that
+    the earlier tables measured."""
     from s2r.randomizers.profiles import DOMAIN_DIR, domain_names, resolve
 
-    files = sorted((DOMAIN_DIR / "second_set").glob("*.yaml"))
-    assert len(files) == 6 and not {f.stem for f in files} & set(domain_names())
+    files = sorted((DOMAIN_DIR / folder).glob("*.yaml"))
+    assert len(files) == count and not {f.stem for f in files} & set(domain_names())
     _, full, _ = resolve("full")
     for f in files:
         name, settings, _ = resolve(str(f))
