@@ -61,7 +61,9 @@ class TransferConfig:
     policies or domains; or ``phase_mix_per_policy`` (s2r.gap.calibration.PER_POLICY): the graded misses with the
     approach's share chosen per policy, fold by fold, and each bundle calibrated on its own share; or
     ``phase_mix_virtual_blend`` (s2r.gap.calibration.BLEND): that share's mix averaged with the virtual loop within
-    each policy. Default: chosen fold by fold on this table"""
+    each policy; or ``reaimed_phase_mix_per_policy`` (s2r.gap.calibration.REAIMED): the per-policy mix of the
+    replay's camera re-aim (its frames moved as a whole by the offset that best explains the policy's errors).
+    Default: chosen fold by fold on this table"""
 
 
 def _names(policies: list[Path]) -> list[str]:

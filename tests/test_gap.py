@@ -369,6 +369,35 @@ def test_the_per_policy_headline_matches_each_mix_to_the_common_scale_and_calibr
     assert out["predicted_success"] == pytest.approx(cal["intercept"] + cal["slope"] * x)
 
 
+def test_the_reaimed_headline_ranks_on_the_moved_frames_components_and_a_replay_reads_them():
+    """summarize(headline=REAIMED): the PER_POLICY loop on the re-aimed components (a replay's ``gap.reaim``), so a
+    look whose plain misses are a camera's steady offset, which the re-aim takes away, ranks where its success is;
+    the calibration is fitted on the re-aimed mix, and a replay's gap gives its value from the ``reaim`` section."""
+    from s2r.gap.calibration import REAIMED, REAIMED_KEYS, add_derived, gap_values, predicted_success, summarize
+
+    success = [0.9, 0.8, 0.6, 0.5, 0.3, 0.2]
+    # the best look's camera is off: its plain misses are high
+    pairs = _phase_pairs("p", success, late=[0.55, 0.2, 0.3, 0.4, 0.5, 0.6], early=[0.1] * 6)
+    for p, late in zip(pairs, [0.05, 0.2, 0.3, 0.4, 0.5, 0.6]):  # re-aimed, it is the best again
+        base = {m: p["gap"][m] for m in REAIMED_KEYS}
+        p["gap"] = add_derived(dict(base, reaimed_late_tta_graded_pad_miss=late, reaimed_early_tta_graded_pad_miss=0.1,
+                                    reaimed_tta_premature_close_fraction=0.0))
+    plain = summarize([dict(p, gap=dict(p["gap"])) for p in pairs], headline="phase_mix_per_policy")
+    assert plain["headline"]["spearman_within"]["p"] > -0.9
+    res = summarize(pairs, headline=REAIMED)
+    h, cal = res["headline"], res["calibrations"]["p"]
+    assert h["metric"] == REAIMED and h["spearman_within"]["p"] == pytest.approx(-1.0)
+    assert cal["metric"].startswith("reaimed_phase_mix_")
+    k = int(cal["metric"].rsplit("_", 1)[1])
+    gap = {"open_loop_error": dict(late_tta_graded_pad_miss=0.9, early_tta_graded_pad_miss=0.9,
+                                   tta_premature_close_fraction=0.0),
+           "reaim": dict(shift_px=[14, -2], late_tta_graded_pad_miss=0.2, early_tta_graded_pad_miss=0.1,
+                         tta_premature_close_fraction=0.0)}
+    assert gap_values(gap)[cal["metric"]] == pytest.approx(((7 - k) * 0.2 + k * 0.1) / 5)
+    out = predicted_success(cal, gap)
+    assert out["predicted_success"] == pytest.approx(cal["intercept"] + cal["slope"] * ((7 - k) * 0.2 + k * 0.1) / 5)
+
+
 def test_the_blend_headline_averages_the_mix_and_the_virtual_loop_within_each_policy():
     """summarize(headline=BLEND): per policy, its mix and the virtual loop z-scored over its pairs and averaged, on
     the common mix's scale; where each alone misorders one pair of looks and the other does not, the blend orders

@@ -453,6 +453,7 @@ def test_the_logs_joint_states_give_the_policy_the_robots_own_state(bundle, tmp_
     (t,) = json.loads((tmp_path / "o2" / "report.json").read_text())["files"][0]["topics"]
     assert t["state"].startswith("unknown, sim mean used")
     assert "virtual_loop" not in t["gap"]  # nothing to re-drive without the commands and the robot's poses
+    assert "reaim" not in t["gap"]  # nor to re-aim
 
 
 def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle, tmp_path):
@@ -473,6 +474,8 @@ def test_replaying_a_policys_own_recorded_episodes_reproduces_its_actions(bundle
     assert ol["miss_fraction"] == 0.0 and ol["pad_miss_fraction"] == 0.0, ol
     # re-driven by the policy that drove it, the log's episodes end where they ended: no offset ever collects
     assert t["gap"]["virtual_loop"] == dict(score=0.0, success=1.0, never_closed=0.0, episodes=2)
+    # nor does moving its picture explain anything: the camera is where the policy saw it
+    assert t["gap"]["reaim"]["shift_px"] == [0, 0] and t["gap"]["reaim"]["criterion_before"] == 0.0
     # in batches of 5 frames: each batch's last frame still has its JointState, logged just after it
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(log), "--out", str(tmp_path / "b"), "--no-figures",
                 "--batch", "5")

@@ -172,7 +172,9 @@ def markdown_report(report: dict) -> str:
              "little pixel noise or a dimmer exposure: a look it reads near the edge of what it knows. **Virtual "
              "grasps**: where the log has the commanded actions and the robot's joint states, each episode driven "
              "again by the policy on the frames warped to where it would have gone, and the share of its grasps "
-             "within the pads' tolerance of the logged one (it orders looks; it is no success rate).", ""]
+             "within the pads' tolerance of the logged one (it orders looks; it is no success rate). **Camera re-aim**: the "
+             "shift (pixels right, down) of the whole frame that best explains the policy's disagreement with the "
+             "logged commands: a camera off its calibration shows as a shift of 10 pixels or more at 64.", ""]
     for e in report.get("errors", []):
         lines += [f"- **{e['file']}**: {e['error']}"]
     for f in report["files"]:
@@ -180,7 +182,7 @@ def markdown_report(report: dict) -> str:
         if f.get("truncated"):
             lines += [f"**Truncated**: read up to the cut ({f.get('truncation')}).", ""]
         lines += ["| topic | encoding | frames | failed | Fréchet (sim baseline) | KID | OOD mean / >1 | action W1 | "
-                  "TTA misses | virtual grasps |", "|---|---|---|---|---|---|---|---|---|---|"]
+                  "TTA misses | virtual grasps | camera re-aim |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for t in f["topics"]:
             g = t.get("gap")
             if g:
@@ -188,11 +190,12 @@ def markdown_report(report: dict) -> str:
                              f"{_num(g['frechet'], 2)} ({_num(g['frechet_sim_baseline'], 2)}) | {_num(g['kid'], 4)} | "
                              f"{g['ood']['mean']:.2f} / {g['ood']['fraction_over_1']:.0%} | "
                              f"{g['actions']['mean_w1_over_sim_std']:.2f} | "
-                             f"{_pct((g.get('tta') or {}).get('miss_fraction'))} | {_virtual(g.get('virtual_loop'))} |")
+                             f"{_pct((g.get('tta') or {}).get('miss_fraction'))} | {_virtual(g.get('virtual_loop'))} | "
+                             f"{_shift(g.get('reaim'))} |")
             else:
                 why = t.get("error") or (t.get("depth") or {}).get("note", "")
                 lines.append(f"| `{t['topic']}` | {t['encoding']} | {t['frames']} | {t['failed_frames']} | {why} "
-                             "| | | | | |")
+                             "| | | | | | |")
         for t in f["topics"]:
             pred = t.get("prediction") or {}
             if pred.get("predicted_success") is not None:
@@ -217,6 +220,13 @@ def _virtual(v: dict | None) -> str:
     if v.get("score") is None:
         return v.get("note", "-")
     return f"{v['success']:.0%} of {v['episodes']}"
+
+
+def _shift(r: dict | None) -> str:
+    if not r or r.get("shift_px") is None:
+        return "-"
+    du, dv = r["shift_px"]
+    return f"{du:+d}, {dv:+d} px"
 
 
 def _pct(x: float | None) -> str:

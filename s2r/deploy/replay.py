@@ -41,6 +41,10 @@ class ReplayConfig:
     virtual_loop: bool = True
     """where the log has commanded actions and joint states, re-drive its episodes with the policy on frames warped
     to where it would have gone (the gap's ``virtual_loop``: s2r.gap.virtual_loop); a few seconds a 600-frame log"""
+    reaim: bool = True
+    """where the log has commanded actions and joint states, ask the policy again on the frames moved as a whole by
+    the offset that best explains its disagreement with them (the gap's ``reaim``: s2r.gap.reaim): a camera off its
+    calibration, which the closed loop re-aims around; about 30 policy passes over the log"""
     max_frames: int = 0
     """stop each topic after this many frames (0: all)"""
     rerun: Optional[Path] = None

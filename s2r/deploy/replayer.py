@@ -282,7 +282,7 @@ class Replayer:
         action_topics = [t for t, s in sc.topics.items() if classify(s) == "action"]
         joint_topics = [t for t, s in sc.topics.items() if classify(s) == "joint_state"]
         self.joints = JointTrack()
-        self.keep_frames = bool(self.cfg.virtual_loop and action_topics and joint_topics)
+        self.keep_frames = bool((self.cfg.virtual_loop or self.cfg.reaim) and action_topics and joint_topics)
         states = {t: TopicState(TopicSettings(t, s, classify(s), info_topic=info_topic_for(t, info_topics)))
                   for t, s in images.items()}
         for ts in states.values():
@@ -401,8 +401,10 @@ class Replayer:
         # the action logged with each frame, once for the open-loop scores and the virtual loop
         rows = _logged_rows(logged, acc.times[-len(A):], A.shape[1]) if logged else None
         gap["open_loop_error"] = self._open_loop(acc, A, V, rows, len(logged), joint_state_msgs, names)
-        if acc.kept and rows is not None:
+        if acc.kept and rows is not None and self.cfg.virtual_loop:
             gap["virtual_loop"] = self._virtual_loop(acc, rows[0])
+        if acc.kept and rows is not None and self.cfg.reaim:
+            gap["reaim"] = self._reaim(acc, rows[0])
         if V is not None:
             from s2r.gap.metrics import tta_frame_stats, tta_summary
 
@@ -472,6 +474,25 @@ class Replayer:
             out["note"] = f"re-driven on the first {len(imgs)} of {acc.frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
         return out
 
+    def _reaim(self, acc: TopicAccumulators, logged_rows: np.ndarray) -> dict:
+        """The frames kept, re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint state
+        are left out. The criterion's approach share is the bundle's calibrated phase mix where it has one."""
+        from s2r.gap.reaim import reaim
+
+        imgs, states, lags = (np.concatenate(x) for x in zip(*acc.kept))
+        L = logged_rows[:len(imgs)].copy()
+        L[lags < 0] = np.nan
+        st = torch.from_numpy(states)
+
+        def act(im: np.ndarray) -> np.ndarray:
+            with torch.no_grad(), torch.jit.optimized_execution(False):
+                return self.p.module.features_and_action(torch.from_numpy(im), st)[1].numpy()
+
+        out = reaim(act, imgs, states, L, acc.times[:len(imgs)], self.scale, _mix_share(self.p.calibration))
+        if len(imgs) < acc.frames:
+            out["note"] = f"re-aimed on the first {len(imgs)} of {acc.frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
+        return out
+
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
         from .figures import actions_figure, cam_figure, frames_figure, ood_figure
 
@@ -500,6 +521,16 @@ def _logged_rows(logged: dict, times, width: int) -> tuple[np.ndarray, np.ndarra
     if near.any():
         rows[near] = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :width]
     return rows, near
+
+
+def _mix_share(calibration: Optional[dict]) -> int:
+    """The approach share k of a bundle's calibrated phase mix (its metric ``phase_mix_<k>``, re-aimed or not), else
+    the common one."""
+    from s2r.gap.calibration import PHASE_MIX, PHASE_MIX_COMMON, REAIMED_PREFIX, mix_name
+
+    metric = (calibration or {}).get("metric")
+    return next((k for k in PHASE_MIX for pre in ("", REAIMED_PREFIX) if metric == mix_name(k, pre)),
+                PHASE_MIX_COMMON)
 
 
 def _caution_object(rep: dict) -> None:

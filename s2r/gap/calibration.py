@@ -90,12 +90,22 @@ fold (leave_one_domain_out_per_policy). Its value in a pair's gap is the policy'
 common mix's mean and sd over that policy's own pairs: the order within a policy and its own line are the mix's,
 and the figures across policies (Pearson pooled, MMRV) compare every policy on the common mix's scale"""
 
+REAIMED = "reaimed_phase_mix_per_policy"
+"""the PER_POLICY headline on the re-aimed components (REAIMED_KEYS: the frames moved as a whole by the offset that
+best explains the policy's disagreement with the logged commands, s2r.gap.reaim): a camera off its calibration,
+which the closed loop re-aims around, is not counted against the policy (docs/decisions.md, 2026-12-24)"""
+
 BLEND = "phase_mix_virtual_blend"
 """the headline that averages, per policy, its PER_POLICY mix and the virtual loop (``virtual_loop``: the grasp
 where the policy would have gone, s2r.gap.virtual_loop), each z-scored over the policy's calibration domains; the
 average re-standardized and mapped onto the common mix's mean and sd there, as PER_POLICY's value is. The misses at
 the expert's poses and the grasp off them err on different looks (docs/decisions.md, 2026-12-23 night). A policy's
 calibration keeps the constants (``blend``), so a replay computes the value from a log's gap"""
+
+REAIMED_PREFIX = "reaimed_"
+REAIMED_KEYS = ("late_tta_graded_pad_miss", "early_tta_graded_pad_miss", "tta_premature_close_fraction")
+"""the headline's components as the replay's camera re-aim computes them on the moved frames (``gap.reaim``:
+s2r.gap.reaim), under these names with REAIMED_PREFIX; their phase mixes are ``reaimed_phase_mix_<k>``"""
 
 METRICS = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "open_loop_error", "position_error",
            "gripper_disagreement", "miss_fraction", "rel_miss_fraction", "late_miss_fraction", "slide_error",
@@ -138,6 +148,9 @@ def gap_values(gap: dict) -> dict:
              tta_premature_close_fraction=ole.get("tta_premature_close_fraction"),
              tta_miss_fraction=tta.get("miss_fraction"), tta_shift=tta.get("shift_m"),
              virtual_loop=(gap.get("virtual_loop") or {}).get("score"))
+    reaim = gap.get("reaim") or {}
+    for m in REAIMED_KEYS:
+        v[REAIMED_PREFIX + m] = reaim.get(m)
     return add_derived(v)
 
 
@@ -166,15 +179,23 @@ def add_derived(values: dict) -> dict:
     for w in CLOSE_WEIGHTS:
         values.setdefault(f"graded_0.4_close_{w}", None if graded is None or closes is None else
                           float(graded + w * closes))
-    late, early = values.get("late_tta_graded_pad_miss"), values.get("early_tta_graded_pad_miss")
-    for k in PHASE_MIX:
-        values.setdefault(mix_name(k), None if late is None or early is None or closes is None else
-                          float(((7 - k) * late + k * early) / 5 + 2 * closes))
+    for pre in ("", REAIMED_PREFIX):
+        late, early = values.get(f"{pre}late_tta_graded_pad_miss"), values.get(f"{pre}early_tta_graded_pad_miss")
+        closes = values.get(f"{pre}tta_premature_close_fraction")
+        for k in PHASE_MIX:
+            values.setdefault(pre + mix_name(k), None if late is None or early is None or closes is None else
+                              phase_mix(late, early, closes, k))
     return values
 
 
-def mix_name(k: int) -> str:
-    return f"phase_mix_{k}"
+def phase_mix(late: float, early: float, closes: float, k: int) -> float:
+    """The phase mix with the approach's share k/7 (PHASE_MIX): the one formula, here and in s2r.gap.reaim."""
+    return float(((7 - k) * late + k * early) / 5 + 2 * closes)
+
+
+def mix_name(k: int, pre: str = "") -> str:
+    """The phase mix with share k; ``pre`` REAIMED_PREFIX: of the re-aimed components."""
+    return f"{pre}phase_mix_{k}"
 
 
 def predicted_success(calibration: dict | None, gap: dict) -> dict:
@@ -200,7 +221,8 @@ def predicted_success(calibration: dict | None, gap: dict) -> dict:
 def needs_joint_states(metric: str) -> bool:
     """Whether a metric counts misses on the gripper's axes, which the log's joint states give (the pad misses and
     everything built on them: the graded misses, the close family, the phase mixes)."""
-    return "pad_" in metric or metric.startswith(("graded_", "phase_mix_")) or metric == "virtual_loop"
+    return ("pad_" in metric or metric.startswith(("graded_", "phase_mix_", REAIMED_PREFIX))
+            or metric == "virtual_loop")
 
 
 def _validated(cal: dict, out: dict) -> dict:
@@ -358,31 +380,31 @@ def _held_out(p: dict, train: list[dict], metric: str, pooled: dict | None) -> d
                 predicted=pr["predicted_success"], within_10=bool(hit), note=pr.get("note"))
 
 
-def choose_mix(pairs: list[dict]) -> int:
+def choose_mix(pairs: list[dict], pre: str = "") -> int:
     """One policy's approach share (PHASE_MIX): the k whose mix has the lowest Spearman rho over these pairs of it,
     ties to the nearer PHASE_MIX_COMMON; that one where its successes have no order (has_order)."""
     if not has_order(pairs):
         return PHASE_MIX_COMMON
 
     def rho(k: int) -> float:
-        x, y, _ = _xy(pairs, mix_name(k))
+        x, y, _ = _xy(pairs, mix_name(k, pre))
         r = spearman(x, y) if len(x) > 2 else np.nan
         return round(float(r), 9) if np.isfinite(r) else 1.0  # rounded: a tie in float noise is a tie
 
     return min(PHASE_MIX, key=lambda k: (rho(k), abs(k - PHASE_MIX_COMMON)))
 
 
-def leave_one_domain_out_per_policy(pairs: list[dict], blend: bool = False) -> dict:
+def leave_one_domain_out_per_policy(pairs: list[dict], blend: bool = False, pre: str = "") -> dict:
     """The PER_POLICY loop: each domain held out in turn, each policy's share chosen on its own other pairs
     (choose_mix) and its line (with the pooled line on that mix nested) fitted there. ``blend``: the BLEND loop,
     each policy's constants (blend_norm) also taken from its other pairs, and the lines fitted on the blend. Returns
     the picks ({domain: {policy: k}}), each pair's prediction, and each policy's share (``mixes``: the one picked in
-    most of its folds, ties to the nearer PHASE_MIX_COMMON)."""
+    most of its folds, ties to the nearer PHASE_MIX_COMMON). ``pre``: the mixes of the re-aimed components (REAIMED)."""
     picks, preds = {}, []
     policies = sorted({p["policy"] for p in pairs})
     for dom in sorted({p["domain"] for p in pairs}):
         train, held = [p for p in pairs if p["domain"] != dom], [p for p in pairs if p["domain"] == dom]
-        ks = {pol: choose_mix([q for q in train if q["policy"] == pol]) for pol in policies}
+        ks = {pol: choose_mix([q for q in train if q["policy"] == pol], pre) for pol in policies}
         picks[dom] = {p["policy"]: ks[p["policy"]] for p in held}
         if blend:
             norms = {pol: blend_norm([q for q in train if q["policy"] == pol], ks[pol]) for pol in policies}
@@ -390,8 +412,8 @@ def leave_one_domain_out_per_policy(pairs: list[dict], blend: bool = False) -> d
             line = fit(fold, BLEND)
             preds += [_held_out(p, fold, BLEND, line) for p in _blended(held, norms)]
             continue
-        pooled = {k: fit(train, mix_name(k)) for k in {ks[p["policy"]] for p in held}}  # once per share picked
-        preds += [_held_out(p, train, mix_name(ks[p["policy"]]), pooled[ks[p["policy"]]]) for p in held]
+        pooled = {k: fit(train, mix_name(k, pre)) for k in {ks[p["policy"]] for p in held}}  # once per share picked
+        preds += [_held_out(p, train, mix_name(ks[p["policy"]], pre), pooled[ks[p["policy"]]]) for p in held]
     mixes = {}
     for pol in policies:
         counts = Counter(f[pol] for f in picks.values() if pol in f)
@@ -433,18 +455,19 @@ def _blended(pairs: list[dict], norms: dict) -> list[dict]:
     return [dict(p, gap={**p["gap"], BLEND: blend_value(p["gap"], norms.get(p["policy"]))}) for p in pairs]
 
 
-def add_matched(pairs: list[dict], mixes: dict) -> None:
-    """Each pair's PER_POLICY value, in place: its policy's mix (``mixes``) mapped affinely onto the common mix's
-    mean and sd over that policy's pairs (the common mix itself where the policy's mix has no spread)."""
-    common = mix_name(PHASE_MIX_COMMON)
+def add_matched(pairs: list[dict], mixes: dict, pre: str = "") -> None:
+    """Each pair's PER_POLICY value (REAIMED's with ``pre``), in place: its policy's mix (``mixes``) mapped affinely
+    onto the common mix's mean and sd over that policy's pairs (the common mix itself where the policy's mix has no
+    spread)."""
+    common, name = mix_name(PHASE_MIX_COMMON, pre), REAIMED if pre else PER_POLICY
     for pol, k in mixes.items():
-        mine = [p for p in pairs if p["policy"] == pol and p["gap"].get(mix_name(k)) is not None
+        mine = [p for p in pairs if p["policy"] == pol and p["gap"].get(mix_name(k, pre)) is not None
                 and p["gap"].get(common) is not None]
-        a = np.array([p["gap"][mix_name(k)] for p in mine], float)
+        a = np.array([p["gap"][mix_name(k, pre)] for p in mine], float)
         c = np.array([p["gap"][common] for p in mine], float)
         matched = (a - a.mean()) / a.std() * c.std() + c.mean() if len(a) and a.std() > 0 else c
         for p, v in zip(mine, matched):
-            p["gap"][PER_POLICY] = float(v)
+            p["gap"][name] = float(v)
 
 
 def _with_pooled(own: dict | None, pooled: dict | None) -> dict | None:
@@ -505,12 +528,12 @@ LABEL_FREE = ("frechet", "kid", "ood", "ood_fraction", "action_gap", "log_freche
 
 def check_headline(headline: str | None, metrics=METRICS) -> None:
     """A headline fixed in advance must be one of the candidates: a ValueError that names them otherwise."""
-    if headline is not None and headline not in (PER_POLICY, BLEND) and headline not in metrics:
+    if headline is not None and headline not in (PER_POLICY, BLEND, REAIMED) and headline not in metrics:
         import difflib
 
         near = difflib.get_close_matches(headline, metrics, n=3)
         raise ValueError(f"headline {headline!r} is not a gap metric; give one of the {len(metrics)} in "
-                         f"s2r.gap.calibration.METRICS, {PER_POLICY} or {BLEND}"
+                         f"s2r.gap.calibration.METRICS, {PER_POLICY}, {REAIMED} or {BLEND}"
                          + (f" (nearest: {', '.join(near)})" if near else ""))
 
 
@@ -550,9 +573,10 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
     ceilings = rank_ceilings(pairs) if ceilings is None else ceilings
     scores = {m: metric_scores(pairs, m) for m in metrics}
     policies = sorted({p["policy"] for p in pairs})
-    if fixed in (PER_POLICY, BLEND):
-        lodo, metric_of = _per_policy_headline(pairs, scores, blend=fixed == BLEND)
-        headline, common = fixed, mix_name(PHASE_MIX_COMMON)
+    if fixed in (PER_POLICY, BLEND, REAIMED):
+        pre = REAIMED_PREFIX if fixed == REAIMED else ""
+        lodo, metric_of = _per_policy_headline(pairs, scores, blend=fixed == BLEND, pre=pre)
+        headline, common = fixed, mix_name(PHASE_MIX_COMMON, pre)
     else:
         lodo = (leave_one_domain_out(pairs, metrics if fixed is None else (fixed,))
                 if len({p["domain"] for p in pairs}) > 1 else dict(picks={}, predictions=[]))
@@ -592,18 +616,19 @@ def _verdict(pairs: list[dict], metrics, ceilings: dict | None = None,
     return figures, lodo, dict(per_policy=cals, pooled=pooled, scores=scores)
 
 
-def _per_policy_headline(pairs: list[dict], scores: dict, blend: bool = False) -> tuple[dict, dict]:
+def _per_policy_headline(pairs: list[dict], scores: dict, blend: bool = False, pre: str = "") -> tuple[dict, dict]:
     """The PER_POLICY loop on these pairs ({"mixes": each policy's share} with its picks and predictions), each
     pair's PER_POLICY value added (add_matched), and {policy: its mix's metric}; ``scores`` gains PER_POLICY's and
     every mix's. ``blend``: the BLEND loop, each pair's BLEND value added under its policy's constants over all its
-    pairs (``norms`` in the loop's dict), and {policy: BLEND}."""
+    pairs (``norms`` in the loop's dict), and {policy: BLEND}. ``pre``: the REAIMED loop, on the re-aimed mixes."""
     policies = sorted({p["policy"] for p in pairs})
-    lodo = (leave_one_domain_out_per_policy(pairs, blend) if len({p["domain"] for p in pairs}) > 1 else
+    lodo = (leave_one_domain_out_per_policy(pairs, blend, pre) if len({p["domain"] for p in pairs}) > 1 else
             dict(picks={}, predictions=[], mixes={pol: PHASE_MIX_COMMON for pol in policies}))
-    add_matched(pairs, lodo["mixes"])
-    scores.update({m: metric_scores(pairs, m) for m in (*map(mix_name, PHASE_MIX), PER_POLICY)})
+    add_matched(pairs, lodo["mixes"], pre)
+    scores.update({m: metric_scores(pairs, m) for m in (*(mix_name(k, pre) for k in PHASE_MIX),
+                                                         REAIMED if pre else PER_POLICY)})
     if not blend:
-        return lodo, {pol: mix_name(k) for pol, k in lodo["mixes"].items()}
+        return lodo, {pol: mix_name(k, pre) for pol, k in lodo["mixes"].items()}
     lodo["norms"] = {pol: blend_norm([p for p in pairs if p["policy"] == pol], k) for pol, k in lodo["mixes"].items()}
     for p in pairs:
         p["gap"][BLEND] = blend_value(p["gap"], lodo["norms"][p["policy"]])
@@ -673,7 +698,7 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 
 
 __all__ = ["BLEND", "EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
-           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "add_derived", "add_matched", "blend_norm", "blend_value",
+           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "REAIMED", "REAIMED_KEYS", "REAIMED_PREFIX", "phase_mix", "add_derived", "add_matched", "blend_norm", "blend_value",
            "check_headline", "choose",
            "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
            "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "needs_joint_states", "no_gap_baseline",

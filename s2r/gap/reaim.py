@@ -1,0 +1,94 @@
+"""The camera re-aimed: the open-loop scores asked again on a log's frames shifted as a whole by the offset that best
+explains the policy's disagreement with the logged commands.
+
+A wrist camera off its calibration moves the whole picture. The closed loop re-aims around it: the first grasp
+slides off and the policy looks again from nearer (docs/decisions.md, 2026-12-21). The open-loop scores count the
+steady error in full, and every table's misorder of a policy's looks came from the two camera looks
+(2026-12-24). So the frames are moved right by du and down by dv pixels (every row, the fingers' too, edge pixels
+repeated), and (du, dv) is hill-climbed from (0, 0) over the eight neighbours at steps of STEPS pixels, moving while
+the policy's plain graded phase mix (its pad misses graded as the headline's, without the perturbed copies) strictly
+falls. At the offset found, the headline's own components are computed on the shifted frames: the late and early
+TTA-graded pad misses and the TTA premature closes (s2r.gap.metrics.open_loop_agreement).
+
+The offset is also a reading of the camera: the looks whose camera was moved give 12-20 pixels at 64 (all others 4
+at most). numpy, s2r.contract and s2r.gap.metrics only: the policy comes in as a function, as the replay runs it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from s2r import contract
+
+from .calibration import phase_mix
+from .metrics import TTA_VIEWS, open_loop_agreement, pad_error_ratio, slide_frames, tta_views
+
+STEPS = (4, 2, 1)
+"""the hill climb's steps in pixels, coarse to fine"""
+
+Act = Callable[[np.ndarray], np.ndarray]
+"""(images [N, H, W, C] uint8, the log's frames shifted) -> actions [N, A] in controller units, at the frames' states"""
+
+
+def shifted(imgs: np.ndarray, du: int, dv: int) -> np.ndarray:
+    """[N, H, W, C] frames moved right by ``du`` and down by ``dv`` pixels, edge pixels repeated."""
+    h, w = imgs.shape[1:3]
+    ys, xs = np.clip(np.arange(h) - dv, 0, h - 1), np.clip(np.arange(w) - du, 0, w - 1)
+    return np.ascontiguousarray(imgs[:, ys][:, :, xs])
+
+
+def climb(criterion: Callable[[tuple], float]) -> tuple[int, int]:
+    """The offset where ``criterion`` stops falling: from (0, 0), the best of the eight neighbours at each step of
+    STEPS in turn, taken while it is strictly lower."""
+    cur = (0, 0)
+    for step in STEPS:
+        while True:
+            best = min(((cur[0] + a * step, cur[1] + b * step) for a in (-1, 0, 1) for b in (-1, 0, 1)),
+                       key=criterion)
+            if criterion(best) >= criterion(cur):
+                break
+            cur = best
+    return cur
+
+
+def reaim(act: Act, imgs: np.ndarray, states: np.ndarray, logged: np.ndarray, stamps, scale: np.ndarray,
+          k: int) -> dict:
+    """The log re-aimed for one policy: ``imgs`` [N, H, W, C] and ``states`` [N, S] as the replay gave them,
+    ``logged`` [N, A] the action logged with each frame (NaN rows where none or where the frame had no joint state:
+    left out), ``stamps`` the frames' stamps (the TTA copies' noise seeds), ``scale`` the action scale, ``k`` the
+    approach share of the criterion's mix. Returns the offset (pixels, right and down), the criterion at (0, 0) and
+    there, and the headline's components on the shifted frames; None values where no frame has a logged action."""
+    ok = np.isfinite(logged).all(1)
+    if not ok.any():
+        return dict(shift_px=None, note="no frame with a logged action and a joint state: nothing to re-aim on")
+    L = logged[ok]
+    quat = states[ok, contract.STATE.index("tcp_pose.qw"):contract.STATE.index("tcp_pose.qw") + 4].astype(np.float64)
+    slide = slide_frames(logged[:, -1])[ok]  # on the whole sequence: a frame's next one decides it
+    late, opened = slide | (L[:, -1] < 0), (L[:, -1] > 0) & ~slide
+    seen: dict = {}
+
+    def criterion(s: tuple) -> float:
+        if s not in seen:
+            a = act(shifted(imgs, *s))[ok]
+            r = pad_error_ratio(a[:, :3] - L[:, :3], quat)
+            g = np.where((np.sign(a[:, -1]) != np.sign(L[:, -1])) | (r > 2), 1.0, np.where(r > 1, 0.5, 0.0))
+            closes = ((a[:, -1] < 0) & opened).sum() / max(1, opened.sum())
+            seen[s] = phase_mix(g[late].mean() if late.any() else 0.0, g[~late].mean() if (~late).any() else 0.0,
+                                float(closes), k)
+        return seen[s]
+
+    best = climb(criterion)
+    im = shifted(imgs, *best)
+    views = tta_views(im, stamps)
+    a, v = act(im), np.stack([act(views[name]) for name in TTA_VIEWS], 1)
+    o = open_loop_agreement(a[ok], L, scale, tcp_quat=quat, views=v[ok])
+    return dict(shift_px=[int(best[0]), int(best[1])], evaluations=len(seen), k=int(k),
+                criterion_before=seen[(0, 0)], criterion_after=seen[best],
+                late_tta_graded_pad_miss=o["late_tta_graded_pad_miss"],
+                early_tta_graded_pad_miss=o["early_tta_graded_pad_miss"],
+                tta_premature_close_fraction=o["tta_premature_close_fraction"],
+                note="the frames moved as a whole by shift_px (right, down) where that best explains the policy's "
+                     "disagreement with the logged commands: a camera off its calibration moves the whole picture "
+                     "and the closed loop re-aims around it; the components are the headline's on the moved frames")
