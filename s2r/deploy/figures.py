@@ -174,7 +174,7 @@ def markdown_report(report: dict) -> str:
              "again by the policy on the frames warped to where it would have gone, and the share of its grasps "
              "within the pads' tolerance of the logged one (it orders looks; it is no success rate). **Camera re-aim**: the "
              "shift (pixels right, down) of the whole frame that best explains the policy's disagreement with the "
-             "logged commands: a camera off its calibration shows as a shift of 10 pixels or more at 64.", ""]
+             "logged commands: a camera off its calibration shows as a shift of 8 pixels or more at 64.", ""]
     for e in report.get("errors", []):
         lines += [f"- **{e['file']}**: {e['error']}"]
     for f in report["files"]:

@@ -10,8 +10,9 @@ the policy's plain graded phase mix (its pad misses graded as the headline's, wi
 falls. At the offset found, the headline's own components are computed on the shifted frames: the late and early
 TTA-graded pad misses and the TTA premature closes (s2r.gap.metrics.open_loop_agreement).
 
-The offset is also a reading of the camera: the looks whose camera was moved give 12-20 pixels at 64 (all others 4
-at most). numpy, s2r.contract and s2r.gap.metrics only: the policy comes in as a function, as the replay runs it.
+The offset is also a reading of the camera: in the tables' logs a camera off its calibration gives 8-21 pixels at
+64 on the larger axis, every other look 4 at most. numpy, s2r.contract and s2r.gap only: the policy comes in as a
+function, as the replay runs it.
 """
 
 from __future__ import annotations
