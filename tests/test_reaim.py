@@ -80,4 +80,5 @@ def test_frames_without_a_logged_action_are_left_out_and_none_leaves_nothing_to_
     assert r["shift_px"] is None and "nothing to re-aim" in r["note"]
     # the policy agrees with the log everywhere: nothing to move
     r = reaim(lambda im: logged.copy(), imgs, states, logged, np.arange(len(imgs)), np.ones(7, np.float32), k=2)
-    assert r["shift_px"] == [0, 0] and r["criterion_before"] == 0.0 and r["evaluations"] == 1 + 3 * 8  # the centre and its eight neighbours at each step
+    # the centre, and its eight neighbours at each of the three steps
+    assert r["shift_px"] == [0, 0] and r["criterion_before"] == 0.0 and r["evaluations"] == 1 + 3 * 8

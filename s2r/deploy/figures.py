@@ -172,9 +172,10 @@ def markdown_report(report: dict) -> str:
              "little pixel noise or a dimmer exposure: a look it reads near the edge of what it knows. **Virtual "
              "grasps**: where the log has the commanded actions and the robot's joint states, each episode driven "
              "again by the policy on the frames warped to where it would have gone, and the share of its grasps "
-             "within the pads' tolerance of the logged one (it orders looks; it is no success rate). **Camera re-aim**: the "
-             "shift (pixels right, down) of the whole frame that best explains the policy's disagreement with the "
-             "logged commands: a camera off its calibration shows as a shift of 8 pixels or more at 64.", ""]
+             "within the pads' tolerance of the logged one (it orders looks; it is no success rate). **Camera "
+             "re-aim**: the shift (pixels right, down) of the whole frame that best explains the policy's "
+             "disagreement with the logged commands: a camera off its calibration shows as a shift of 8 pixels or "
+             "more at 64.", ""]
     for e in report.get("errors", []):
         lines += [f"- **{e['file']}**: {e['error']}"]
     for f in report["files"]:

@@ -698,7 +698,8 @@ def _with_envelope(cal: dict | None, pairs: list[dict], policy: str, metrics) ->
 
 
 __all__ = ["BLEND", "EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", "METRICS", "ORDER_P", "RANKS_RHO",
-           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "REAIMED", "REAIMED_KEYS", "REAIMED_PREFIX", "phase_mix", "add_derived", "add_matched", "blend_norm", "blend_value",
+           "PER_POLICY", "PHASE_MIX", "PHASE_MIX_COMMON", "REAIMED", "REAIMED_KEYS", "REAIMED_PREFIX", "phase_mix",
+           "add_derived", "add_matched", "blend_norm", "blend_value",
            "check_headline", "choose",
            "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
            "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "needs_joint_states", "no_gap_baseline",
