@@ -52,6 +52,10 @@ class TransferConfig:
     torch_threads: int = 2
     ray: Optional[str] = None
     """run each pair's closed-loop episodes on Ray (`s2r eval --ray`: local, auto or HOST:PORT); no videos then"""
+    reaim: bool = False
+    """also re-aim each pair's replay (s2r replay's camera re-aim, the ``reaimed_*`` metrics): about 26 s more a
+    600-frame log on a 2-core machine (docs/decisions.md, 2026-12-24); on with ``--headline
+    reaimed_phase_mix_per_policy``, which needs it. A finished pair replayed without it is replayed again"""
     calibrate: bool = True
     """fit each bundle's success-from-gap calibration and write it beside the bundle (calibration.json), where
     `s2r replay` reads it to report predicted_success"""
@@ -131,6 +135,13 @@ def gap_log(cfg: TransferConfig, domain: str, size: int) -> Path:
     return log
 
 
+def _unaimed(gap: dict) -> bool:
+    """Whether a pair's gap was replayed without the camera re-aim (its re-aimed components all None)."""
+    from s2r.gap.calibration import REAIMED_KEYS, REAIMED_PREFIX
+
+    return all(gap.get(REAIMED_PREFIX + m) is None for m in REAIMED_KEYS)
+
+
 def gap_metrics(report: dict) -> dict:
     """The gap numbers of a one-topic replay report, by metric name (None where the report has none)."""
     from s2r.gap.calibration import gap_values
@@ -144,7 +155,7 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     from s2r.deploy.replay import run as replay
     from s2r.evaluate import EvalConfig, merge_runs, report
     from s2r.evaluate import run as evaluate
-    from s2r.gap.calibration import gap_values
+    from s2r.gap.calibration import REAIMED, gap_values
 
     dname = _domain_name(domain)
     out = Path(cfg.out)
@@ -152,11 +163,12 @@ def run_pair(cfg: TransferConfig, policy: Path, pname: str, domain: str, log: Pa
     old = json.loads(path.read_text()) if path.exists() else None
     if old is not None and old["episodes"] < cfg.episodes:
         old = _top_up(cfg, Path(policy), old, path, out / "eval" / f"{pname}__{dname}.json")
-    if old is not None and not set(gap_values({})) - set(old["gap"]):
+    reaim = cfg.reaim or cfg.headline == REAIMED
+    if old is not None and not set(gap_values({})) - set(old["gap"]) and not (reaim and _unaimed(old["gap"])):
         return old
     rep_dir = out / "replay" / f"{pname}__{dname}"
     replay(ReplayConfig(policy=Path(policy), mcap=log, out=rep_dir, figures=False, copy_camera=False,
-                        torch_threads=cfg.torch_threads))
+                        torch_threads=cfg.torch_threads, reaim=reaim))
     gap = gap_metrics(json.loads((rep_dir / "report.json").read_text()))
     if old is not None:  # a pair from before a gap metric was added: its replay again, its closed loop kept
         pair = dict(old, gap=gap)
