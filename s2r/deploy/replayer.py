@@ -401,10 +401,12 @@ class Replayer:
         # the action logged with each frame, once for the open-loop scores and the virtual loop
         rows = _logged_rows(logged, acc.times[-len(A):], A.shape[1]) if logged else None
         gap["open_loop_error"] = self._open_loop(acc, A, V, rows, len(logged), joint_state_msgs, names)
-        if acc.kept and rows is not None and self.cfg.virtual_loop:
-            gap["virtual_loop"] = self._virtual_loop(acc, rows[0])
-        if acc.kept and rows is not None and self.cfg.reaim:
-            gap["reaim"] = self._reaim(acc, rows[0])
+        if acc.kept and rows is not None:
+            kept = self._kept(acc, rows[0])
+            if self.cfg.virtual_loop:
+                gap["virtual_loop"] = self._virtual_loop(kept, acc.frames)
+            if self.cfg.reaim:
+                gap["reaim"] = self._reaim(kept, acc.frames)
         if V is not None:
             from s2r.gap.metrics import tta_frame_stats, tta_summary
 
@@ -454,43 +456,40 @@ class Replayer:
                         "premature_close_fraction: the frames the log keeps the gripper open on, the slide's "
                         "excepted, where the policy closes it (tta_: or a perturbed copy does)"}
 
-    def _virtual_loop(self, acc: TopicAccumulators, logged_rows: np.ndarray) -> dict:
-        """The log's episodes re-driven by the policy (s2r.gap.virtual_loop) on the frames kept, each at the state
-        it was given (``logged_rows``: the action logged with each frame, NaN where none); an episode with a frame
-        the log's joint states do not reach is left out (its state was the sim mean's, not a pose)."""
+    def _kept(self, acc: TopicAccumulators, logged_rows: np.ndarray) -> tuple:
+        """The frames kept, the states fed with them, their stamps, and the action logged with each (NaN where none,
+        or where the frame had no joint state: its state was the sim mean's, not a pose): the virtual loop's and
+        the re-aim's input, concatenated once."""
+        imgs, states, lags = (np.concatenate(x) for x in zip(*acc.kept))
+        L = logged_rows[:len(imgs)].copy()
+        L[lags < 0] = np.nan
+        return imgs, states, np.asarray(acc.times[:len(imgs)], np.int64), L
+
+    def _act(self, im: np.ndarray, st: np.ndarray) -> np.ndarray:
+        with torch.no_grad(), torch.jit.optimized_execution(False):
+            return self.p.module.features_and_action(torch.from_numpy(im), torch.from_numpy(st))[1].numpy()
+
+    def _virtual_loop(self, kept: tuple, frames: int) -> dict:
+        """The log's episodes re-driven by the policy (s2r.gap.virtual_loop) on the frames kept (_kept), each at the
+        state it was given; an episode with a frame the log's joint states do not reach is left out."""
         from s2r.gap.virtual_loop import virtual_loop
 
-        imgs, states, lags = (np.concatenate(x) for x in zip(*acc.kept))
-        times = acc.times[:len(imgs)]
-        L = logged_rows[:len(imgs)].copy()
-        L[lags < 0] = np.nan
-
-        def act(im: np.ndarray, st: np.ndarray) -> np.ndarray:
-            with torch.no_grad(), torch.jit.optimized_execution(False):
-                return self.p.module.features_and_action(torch.from_numpy(im), torch.from_numpy(st))[1].numpy()
-
-        out = virtual_loop(act, imgs, states, L, np.asarray(times, np.int64))
-        if len(imgs) < acc.frames:
-            out["note"] = f"re-driven on the first {len(imgs)} of {acc.frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
+        imgs, states, times, L = kept
+        out = virtual_loop(self._act, imgs, states, L, times)
+        if len(imgs) < frames:
+            out["note"] = f"re-driven on the first {len(imgs)} of {frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
         return out
 
-    def _reaim(self, acc: TopicAccumulators, logged_rows: np.ndarray) -> dict:
-        """The frames kept, re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint state
-        are left out. The criterion's approach share is the bundle's calibrated phase mix where it has one."""
+    def _reaim(self, kept: tuple, frames: int) -> dict:
+        """The frames kept (_kept), re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint
+        state are left out. The criterion's approach share is the bundle's calibrated phase mix where it has one."""
+        from s2r.gap.calibration import mix_share
         from s2r.gap.reaim import reaim
 
-        imgs, states, lags = (np.concatenate(x) for x in zip(*acc.kept))
-        L = logged_rows[:len(imgs)].copy()
-        L[lags < 0] = np.nan
-        st = torch.from_numpy(states)
-
-        def act(im: np.ndarray) -> np.ndarray:
-            with torch.no_grad(), torch.jit.optimized_execution(False):
-                return self.p.module.features_and_action(torch.from_numpy(im), st)[1].numpy()
-
-        out = reaim(act, imgs, states, L, acc.times[:len(imgs)], self.scale, _mix_share(self.p.calibration))
-        if len(imgs) < acc.frames:
-            out["note"] = f"re-aimed on the first {len(imgs)} of {acc.frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
+        imgs, states, times, L = kept
+        out = reaim(lambda im: self._act(im, states), imgs, states, L, times, self.scale, mix_share(self.p.calibration))
+        if len(imgs) < frames:
+            out["note"] = f"re-aimed on the first {len(imgs)} of {frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
         return out
 
     def figures(self, ts: TopicState, F, A, ood, out_dir: Path, path: Path) -> dict:
@@ -521,16 +520,6 @@ def _logged_rows(logged: dict, times, width: int) -> tuple[np.ndarray, np.ndarra
     if near.any():
         rows[near] = np.stack([logged[int(keys[i])] for i in idx[near]])[:, :width]
     return rows, near
-
-
-def _mix_share(calibration: Optional[dict]) -> int:
-    """The approach share k of a bundle's calibrated phase mix (its metric ``phase_mix_<k>``, re-aimed or not), else
-    the common one."""
-    from s2r.gap.calibration import PHASE_MIX, PHASE_MIX_COMMON, REAIMED_PREFIX, mix_name
-
-    metric = (calibration or {}).get("metric")
-    return next((k for k in PHASE_MIX for pre in ("", REAIMED_PREFIX) if metric == mix_name(k, pre)),
-                PHASE_MIX_COMMON)
 
 
 def _caution_object(rep: dict) -> None:

@@ -198,6 +198,14 @@ def mix_name(k: int, pre: str = "") -> str:
     return f"{pre}phase_mix_{k}"
 
 
+def mix_share(calibration: dict | None) -> int:
+    """The approach share k of a calibration's phase mix (its metric ``phase_mix_<k>``, re-aimed or not), else the
+    common one (PHASE_MIX_COMMON)."""
+    metric = (calibration or {}).get("metric")
+    return next((k for k in PHASE_MIX for pre in ("", REAIMED_PREFIX) if metric == mix_name(k, pre)),
+                PHASE_MIX_COMMON)
+
+
 def predicted_success(calibration: dict | None, gap: dict) -> dict:
     """What a replay reports for one topic: the bundle's calibration applied to its gap, or why there is none. A
     log without the commanded actions has no open-loop metric: then the calibration's label-free fallback, made
@@ -702,6 +710,7 @@ __all__ = ["BLEND", "EARLY_WEIGHTS", "LABEL_FREE", "LATE_WEIGHTS", "LOG_SCALE", 
            "add_derived", "add_matched", "blend_norm", "blend_value",
            "check_headline", "choose",
            "choose_mix", "envelope", "fit", "gap_values", "has_order", "held_out_ranks", "leave_one_domain_out",
-           "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "needs_joint_states", "no_gap_baseline",
+           "leave_one_domain_out_per_policy", "metric_scores", "mix_name", "mix_share", "needs_joint_states",
+           "no_gap_baseline",
            "policy_ceiling", "predict", "predicted_success", "rank_bar_ceiling", "rank_ceilings", "rank_score",
            "summarize"]

@@ -23,8 +23,8 @@ import numpy as np
 
 from s2r import contract
 
-from .calibration import phase_mix
-from .metrics import TTA_VIEWS, open_loop_agreement, pad_error_ratio, slide_frames, tta_views
+from .calibration import REAIMED_KEYS, phase_mix
+from .metrics import TTA_VIEWS, open_loop_agreement, tta_views
 
 STEPS = (4, 2, 1)
 """the hill climb's steps in pixels, coarse to fine"""
@@ -54,6 +54,13 @@ def climb(criterion: Callable[[tuple], float]) -> tuple[int, int]:
     return cur
 
 
+def components(a: np.ndarray, views: np.ndarray, logged: np.ndarray, quat: np.ndarray, scale: np.ndarray) -> list:
+    """The headline's components (REAIMED_KEYS) of actions ``a`` and their perturbed copies ``views``, against
+    the logged actions on the same frames; a copy that is the action itself gives the plain graded misses."""
+    o = open_loop_agreement(a, logged, scale, tcp_quat=quat, views=views)
+    return [o[m] for m in REAIMED_KEYS]
+
+
 def reaim(act: Act, imgs: np.ndarray, states: np.ndarray, logged: np.ndarray, stamps, scale: np.ndarray,
           k: int) -> dict:
     """The log re-aimed for one policy: ``imgs`` [N, H, W, C] and ``states`` [N, S] as the replay gave them,
@@ -65,31 +72,24 @@ def reaim(act: Act, imgs: np.ndarray, states: np.ndarray, logged: np.ndarray, st
     if not ok.any():
         return dict(shift_px=None, note="no frame with a logged action and a joint state: nothing to re-aim on")
     L = logged[ok]
-    quat = states[ok, contract.STATE.index("tcp_pose.qw"):contract.STATE.index("tcp_pose.qw") + 4].astype(np.float64)
-    slide = slide_frames(logged[:, -1])[ok]  # on the whole sequence: a frame's next one decides it
-    late, opened = slide | (L[:, -1] < 0), (L[:, -1] > 0) & ~slide
+    qw = contract.STATE.index("tcp_pose.qw")
+    quat = states[ok, qw:qw + 4].astype(np.float64)
     seen: dict = {}
 
-    def criterion(s: tuple) -> float:
+    def criterion(s: tuple) -> float:  # the plain graded phase mix: the action its own only copy
         if s not in seen:
             a = act(shifted(imgs, *s))[ok]
-            r = pad_error_ratio(a[:, :3] - L[:, :3], quat)
-            g = np.where((np.sign(a[:, -1]) != np.sign(L[:, -1])) | (r > 2), 1.0, np.where(r > 1, 0.5, 0.0))
-            closes = ((a[:, -1] < 0) & opened).sum() / max(1, opened.sum())
-            seen[s] = phase_mix(g[late].mean() if late.any() else 0.0, g[~late].mean() if (~late).any() else 0.0,
-                                float(closes), k)
+            seen[s] = phase_mix(*(0.0 if c is None else c for c in components(a, a[:, None], L, quat, scale)), k)
         return seen[s]
 
     best = climb(criterion)
     im = shifted(imgs, *best)
     views = tta_views(im, stamps)
     a, v = act(im), np.stack([act(views[name]) for name in TTA_VIEWS], 1)
-    o = open_loop_agreement(a[ok], L, scale, tcp_quat=quat, views=v[ok])
+    late, early, closes = components(a[ok], v[ok], L, quat, scale)
     return dict(shift_px=[int(best[0]), int(best[1])], evaluations=len(seen), k=int(k),
                 criterion_before=seen[(0, 0)], criterion_after=seen[best],
-                late_tta_graded_pad_miss=o["late_tta_graded_pad_miss"],
-                early_tta_graded_pad_miss=o["early_tta_graded_pad_miss"],
-                tta_premature_close_fraction=o["tta_premature_close_fraction"],
+                late_tta_graded_pad_miss=late, early_tta_graded_pad_miss=early, tta_premature_close_fraction=closes,
                 note="the frames moved as a whole by shift_px (right, down) where that best explains the policy's "
                      "disagreement with the logged commands: a camera off its calibration moves the whole picture "
                      "and the closed loop re-aims around it; the components are the headline's on the moved frames")
