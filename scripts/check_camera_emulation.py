@@ -93,6 +93,62 @@ def measured() -> dict:
             for t in TABLES for p in json.loads((root / f"{t}.json").read_text())["pairs"]}
 
 
+def lodo_predictions(table: str, policy: str, looks) -> dict:
+    """look -> the headline's leave-one-domain-out prediction for ``policy``: Table Y's committed ones, or the
+    per-policy loop (s2r.gap.calibration) on a clone's table's pairs of ``looks`` alone."""
+    from s2r.gap.calibration import add_derived, leave_one_domain_out_per_policy
+
+    doc = json.loads((REAIM.parent / f"{table}.json").read_text())
+    if "lodo_predictions" in doc:
+        return {p["domain"]: p["predicted"] for p in doc["lodo_predictions"] if p["policy"] == policy}
+    pairs = [p for p in doc["pairs"] if p["policy"] == policy and p["domain"] in looks]
+    for p in pairs:
+        add_derived(p["gap"])
+    out = {}
+    for q in leave_one_domain_out_per_policy(pairs)["predictions"]:
+        out[q["domain"]] = q["predicted"] if q["predicted"] is not None else extrapolated(pairs, q)
+    return out
+
+
+def extrapolated(pairs: list[dict], q: dict) -> float:
+    """A refused held-out prediction (its score outside the other looks' range), for ranking only: its fold's line
+    at its score, clipped to [0, 1] (the amendment in results/check_ac_2026-12-24.json)."""
+    from s2r.gap.calibration import fit
+
+    cal = fit([p for p in pairs if p["domain"] != q["domain"]], q["metric"])
+    x = next(p for p in pairs if p["domain"] == q["domain"])["gap"][q["metric"]]
+    return float(np.clip(cal["intercept"] + cal["slope"] * x, 0, 1))
+
+
+COMPOSITE = {"full_bc8_s9": "transfer_2026-12-23_y22", "full_bc20_s9": "transfer_2026-12-23_y22",
+             "gen3_grasp_dice": "transfer_2026-12-23_y22", "light_bc1200_s9": "transfer_2026-12-23_y22",
+             "full_bc8_s10": "transfer_2026-12-23_z23", "full_bc8_s11": "transfer_2026-12-24_aa24_s11"}
+"""policy -> the table whose 18 Y looks the composite (predictions 4 and 5) ranks"""
+
+
+def composite(policy: str, emu: dict, meas: dict) -> dict | None:
+    """Predictions 4 and 5: over Table Y's 18 looks, those whose re-aim reads as a camera off its calibration
+    predicted by their emulated success, the rest by the headline's leave-one-domain-out prediction."""
+    from scipy.stats import spearmanr
+
+    from s2r.gap.reaim import camera_off
+
+    y = json.loads((REAIM.parent / "transfer_2026-12-23_y22.json").read_text())
+    looks = sorted({p["domain"] for p in y["pairs"]})
+    if policy not in COMPOSITE:
+        return None
+    shifts = json.loads(REAIM.read_text())["values"][policy]
+    cam = [c for c in looks if camera_off(shifts.get(c), 64)]
+    if any(c not in emu for c in cam):
+        return None
+    lodo = lodo_predictions(COMPOSITE[policy], policy, looks)
+    pred = {c: emu[c] if c in cam else lodo[c] for c in looks}
+    got = [meas[(policy, c)] for c in looks]
+    return dict(camera_looks=cam, spearman=float(spearmanr([pred[c] for c in looks], got)[0]),
+                spearman_lodo_alone=float(spearmanr([lodo[c] for c in looks], got)[0]),
+                predicted={c: round(float(pred[c]), 4) for c in looks})
+
+
 def summary(bundles: list[Path], out: Path) -> dict:
     from scipy.stats import spearmanr
 
@@ -107,7 +163,8 @@ def summary(bundles: list[Path], out: Path) -> dict:
         e, m = [emu[c] for c in looks], [meas[(b.name, c)] for c in looks]
         per[b.name] = dict(looks=len(looks), training_look=emu.get("training_look"),
                            spearman=float(spearmanr(e, m)[0]) if len(looks) > 2 else None,
-                           mean_error=float(np.mean(np.subtract(e, m))) if looks else None)
+                           mean_error=float(np.mean(np.subtract(e, m))) if looks else None,
+                           composite=composite(b.name, emu, meas))
     err = np.array([r["emulated"] - r["measured"] for r in rows])
     return dict(pairs=len(rows), within_10=float(np.mean(np.abs(err) <= 0.10 + 1e-9)),
                 mean_error=float(err.mean()), mean_abs_error=float(np.abs(err).mean()), per_policy=per, rows=rows)
