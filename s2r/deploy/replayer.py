@@ -414,6 +414,7 @@ class Replayer:
         rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap),
                    object=object_report(self.joints.grasp(), self.meta))
         _caution_object(rep)
+        _caution_camera(rep)
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
         return rep
@@ -484,10 +485,11 @@ class Replayer:
         """The frames kept (_kept), re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint
         state are left out. The criterion's approach share is the bundle's calibrated phase mix where it has one."""
         from s2r.gap.calibration import mix_share
-        from s2r.gap.reaim import reaim
+        from s2r.gap.reaim import camera_off, reaim
 
         imgs, states, times, L = kept
         out = reaim(lambda im: self._act(im, states), imgs, states, L, times, self.scale, mix_share(self.p.calibration))
+        out["camera_off_px"] = camera_off(out, imgs.shape[2])
         if len(imgs) < frames:
             out["note"] = f"re-aimed on the first {len(imgs)} of {frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
         return out
@@ -533,6 +535,20 @@ def _caution_object(rep: dict) -> None:
     why = (f"the log's gripper held an object of about {obj['edge_m'] * 1000:.0f} mm, outside the "
            f"{lo * 1000:g}-{hi * 1000:g} mm dice this policy was trained on: the misses are counted with the training "
            "dice's tolerance, so trust the level less (a smaller object needs more precision than they ask)")
+    pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
+
+
+def _caution_camera(rep: dict) -> None:
+    """A log whose frames read as a camera off its calibration (the re-aim's ``camera_off_px``) says so beside its
+    prediction, made or not: how much of a miscalibration the closed loop tolerates depends on its direction, which
+    no open-loop score tried here predicts (docs/decisions.md, 2026-12-24)."""
+    r = rep["gap"].get("reaim") or {}
+    if not r.get("camera_off_px"):
+        return
+    pred, (du, dv) = rep["prediction"], r["shift_px"]
+    why = (f"the frames read as a camera about {r['camera_off_px']} px (at 64 wide) off its calibration (the re-aim "
+           f"moves them {du:+d}, {dv:+d} px): the closed loop tolerates such an offset by its direction, which this "
+           "score does not see, so check the camera's hand-eye calibration before trusting the level")
     pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
 
 

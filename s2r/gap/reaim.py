@@ -29,6 +29,10 @@ from .metrics import TTA_VIEWS, open_loop_agreement, tta_views
 STEPS = (4, 2, 1)
 """the hill climb's steps in pixels, coarse to fine"""
 
+CAMERA_OFF_PX = 8
+"""a re-aim offset this large on its larger axis (pixels of a 64-pixel-wide frame) reads as a camera off its
+calibration: the tables' miscalibrated cameras gave 8-21, every other look 4 at most (docs/decisions.md, 2026-12-24)"""
+
 Act = Callable[[np.ndarray], np.ndarray]
 """(images [N, H, W, C] uint8, the log's frames shifted) -> actions [N, A] in controller units, at the frames' states"""
 
@@ -38,6 +42,15 @@ def shifted(imgs: np.ndarray, du: int, dv: int) -> np.ndarray:
     h, w = imgs.shape[1:3]
     ys, xs = np.clip(np.arange(h) - dv, 0, h - 1), np.clip(np.arange(w) - du, 0, w - 1)
     return np.ascontiguousarray(imgs[:, ys][:, :, xs])
+
+
+def camera_off(r: dict | None, width: int) -> int | None:
+    """The re-aim's offset on its larger axis in pixels at 64 wide where it reads as a camera off its calibration
+    (CAMERA_OFF_PX or more), else None."""
+    if not r or r.get("shift_px") is None:
+        return None
+    px = round(max(abs(x) for x in r["shift_px"]) * 64 / width)
+    return px if px >= CAMERA_OFF_PX else None
 
 
 def climb(criterion: Callable[[tuple], float]) -> tuple[int, int]:
