@@ -34,6 +34,10 @@ class EvalConfig:
     """default: the profile the policy was trained with"""
     num_envs: int = 2
     reward_mode: Optional[str] = None
+    image_shift: tuple[int, int] = (0, 0)
+    """move every frame the policy sees right by DU and down by DV pixels as a whole (edge pixels repeated), as a
+    camera off its calibration moves it. `s2r replay` reads such an offset from a log (gap.reaim.shift_px, the move
+    that makes the log look calibrated to the policy): pass minus it to emulate that camera here"""
     torch_threads: int = 2
     """threads of the policy's inference in this process"""
     video: Optional[Path] = None
@@ -81,6 +85,22 @@ def bundle_policy(bundle):
     @torch.no_grad()
     def act(o):
         return (bundle.module(image_input(o), o["state"]) / scale).numpy()
+    return act
+
+
+def moved_policy(policy, du: int, dv: int):
+    """``policy`` on observations whose camera channels are moved right by ``du`` and down by ``dv`` pixels, the
+    move of s2r.gap.reaim.shifted (--image-shift)."""
+    import torch
+
+    from s2r.gap.reaim import shifted
+
+    def act(o):
+        o = dict(o)
+        for key in ("rgb", "depth"):
+            if key in o:
+                o[key] = torch.from_numpy(shifted(o[key].numpy(), du, dv))
+        return policy(o)
     return act
 
 
@@ -136,13 +156,16 @@ def _policy_and_env(cfg: EvalConfig):
 
     if cfg.checkpoint is not None:
         agent, env = load_agent(load_checkpoint(cfg.checkpoint))
-        return agent_policy(agent), env, str(cfg.checkpoint)
-    try:
-        bundle = load_policy(cfg.policy, with_reference=False)
-    except BundleError as e:
-        raise UserError(str(e)) from None
-    env = EnvConfig(**bundle.meta["env"])
-    return bundle_policy(bundle), env, str(cfg.policy)
+        policy, source = agent_policy(agent), str(cfg.checkpoint)
+    else:
+        try:
+            bundle = load_policy(cfg.policy, with_reference=False)
+        except BundleError as e:
+            raise UserError(str(e)) from None
+        policy, env, source = bundle_policy(bundle), EnvConfig(**bundle.meta["env"]), str(cfg.policy)
+    if tuple(cfg.image_shift) != (0, 0):
+        policy = moved_policy(policy, *cfg.image_shift)
+    return policy, env, source
 
 
 def run(cfg: EvalConfig) -> dict:
@@ -173,6 +196,8 @@ def run(cfg: EvalConfig) -> dict:
     else:
         res = _local_rollouts(cfg, policy, env)
     out = report(res, source=source, profile=env.profile, seed=cfg.seed)
+    if tuple(cfg.image_shift) != (0, 0):
+        out["image_shift"] = [int(x) for x in cfg.image_shift]
     lo, hi = out["success_ci95"]
     write_json(cfg.out, out)
     print(f"success {sum(res['successes'])}/{cfg.episodes} = {res['success_rate']:.1%} "

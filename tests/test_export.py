@@ -216,3 +216,22 @@ def test_eval_refuses_a_bad_profile_in_one_line(bundle, tmp_path, profile, match
                 else profile, "--episodes", "1", "--out", str(tmp_path / "x.json"))
     lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARN" not in ln]
     assert r.returncode == 2 and len(lines) == 1 and match in lines[0] and not (tmp_path / "x.json").exists(), r.stderr
+
+
+def test_eval_image_shift_moves_every_frame_the_policy_sees(tmp_path):
+    """--image-shift DU DV: the policy acts on its frames moved as the replay's re-aim moves a log's (a camera off
+    its calibration emulated); the shipped bundle, no simulator."""
+    from s2r.evaluate import EvalConfig, _policy_and_env, bundle_policy
+    from s2r.gap.reaim import shifted
+
+    shipped = ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"
+    bundle = load_policy(shipped, with_reference=False)
+    moved, _, _ = _policy_and_env(EvalConfig(out=tmp_path / "e.json", policy=shipped, image_shift=(6, -3)))
+    plain = bundle_policy(bundle)
+    rng = np.random.default_rng(0)
+    h, w, c = bundle.image_shape
+    img = rng.integers(0, 256, (1, h, w, c), dtype=np.uint8)
+    o = dict(rgb=torch.from_numpy(img), state=torch.from_numpy(rng.normal(size=(1, 16)).astype(np.float32)))
+    assert np.array_equal(moved(o), plain(dict(o, rgb=torch.from_numpy(shifted(img, 6, -3)))))
+    assert not np.allclose(moved(o), plain(o), atol=1e-4)
+    assert np.array_equal(shifted(img, 6, -3)[0, 0, 6], img[0, 3, 0]) and o["rgb"].numpy().tobytes() == img.tobytes()
