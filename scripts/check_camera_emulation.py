@@ -138,7 +138,7 @@ def composite(policy: str, emu: dict, meas: dict) -> dict | None:
     if policy not in COMPOSITE:
         return None
     shifts = json.loads(REAIM.read_text())["values"][policy]
-    cam = [c for c in looks if camera_off(shifts.get(c), 64)]
+    cam = [c for c in looks if c in shifts and camera_off(dict(shift_px=shifts[c]["shift"]), 64)]
     if any(c not in emu for c in cam):
         return None
     lodo = lodo_predictions(COMPOSITE[policy], policy, looks)
