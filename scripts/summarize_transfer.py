@@ -3,6 +3,7 @@ the scatter (OUT/transfer_<tag>.png), and results/transfer_<tag>.json. For a ben
 pairs (it resumes later), or another reading of finished ones.
 
     python scripts/summarize_transfer.py --out runs/transfer --tag 2026-12-16
+    python scripts/summarize_transfer.py --out runs/y --headline phase_mix_per_policy --without-domains nudged_camera shifted_camera --tag Y_no_camera
     python scripts/summarize_transfer.py --out runs/t16 --with-table results/transfer_2026-12-21_t15_heldout.json \
         --held-out-policies NEW1 NEW2 --tag 2026-12-21_t16_all   # a committed table's pairs joined, new ones held out
 
@@ -36,8 +37,11 @@ def main() -> None:
     ap.add_argument("--with-table", type=Path, nargs="*", default=[], metavar="RESULTS_JSON")
     ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
     ap.add_argument("--headline", metavar="METRIC", help="a headline fixed in advance (s2r transfer --headline)")
+    ap.add_argument("--without-domains", nargs="*", default=[], metavar="NAME",
+                    help="leave these domains' pairs out (a reading of the table without them)")
     args = ap.parse_args()
     pairs = [json.loads(f.read_text()) for f in sorted((args.out / "pairs").glob("*.json"))]
+    pairs = [p for p in pairs if p["domain"] not in args.without_domains]
     own = len(pairs)
     for table in args.with_table:
         have = {(p["policy"], p["domain"]) for p in pairs}
