@@ -84,6 +84,10 @@ def _domain_name(domain: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", Path(domain).stem if domain.endswith((".yaml", ".yml", ".json")) else domain)
 
 
+SHIPPED = Path(__file__).resolve().parent / "pretrained"
+"""the bundles the package ships (s2r/pretrained): never calibrated in place by a transfer run"""
+
+
 def _check(cfg: TransferConfig) -> None:
     from s2r.deploy.bundle import BundleError, check_bundle_files
     from s2r.gap.calibration import check_headline
@@ -106,6 +110,10 @@ def _check(cfg: TransferConfig) -> None:
             check_bundle_files(Path(p))
         except BundleError as e:
             raise UserError(str(e)) from None
+        if cfg.calibrate and SHIPPED in Path(p).resolve().parents:
+            raise UserError(f"{p}: a bundle shipped inside the s2r package, whose calibration.json this run would "
+                            f"overwrite (it is refitted with scripts/recalibrate.py): copy it (cp -r {p} DIR) and "
+                            "pass the copy, or add --no-calibrate")
     for d in cfg.domains:
         try:
             load_profile(d)

@@ -317,10 +317,17 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
 def test_transfer_refuses_bad_input_in_one_line(bundle, tmp_path):
     for args, match in ((["--policies", str(tmp_path / "none"), "--domains", "grey_dice"], "not a folder"),
                         (["--policies", str(bundle), "--domains", "nosuch_domain"], "nosuch_domain"),
-                        (["--policies", str(bundle), "--domains", "grey_dice", "--headline", "nosuch"], "--headline")):
+                        (["--policies", str(bundle), "--domains", "grey_dice", "--headline", "nosuch"], "--headline"),
+                        # the shipped bundle's calibration.json is refitted by scripts/recalibrate.py, not overwritten
+                        (["--policies", str(ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"), "--domains",
+                          "grey_dice"], "--no-calibrate")):
         r = run_cli("transfer", *args, "--out", str(tmp_path / "o"))
         lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip() and "WARN" not in ln]
         assert r.returncode == 2 and len(lines) == 1 and match in lines[0], r.stderr
+    from s2r.transfer import TransferConfig, _check
+
+    _check(TransferConfig(policies=[ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"], domains=["grey_dice"],
+                          out=tmp_path / "o", calibrate=False))  # evaluated and replayed, its calibration left alone
 
 
 def test_the_loop_chooses_the_weight_of_the_early_misses_with_the_metric():
