@@ -3,6 +3,7 @@ as a whole by the offset that best explains the policy's disagreement with the l
 
     python scripts/check_reaim.py capture --log LOG.mcap --out CAPDIR      # the frames as the replay decodes them
     python scripts/check_reaim.py score --bundle B --k K --caps CAPDIR... --out OUT.json   # resumable look by look
+    python scripts/check_reaim.py split --bundle B --k K --caps CAPDIR... --out OUT.json   # far and near frames apart
 
 The replay computes the same re-aim (``gap.reaim``: s2r.gap.reaim); this script scores captured looks at a given
 share. ``capture`` runs ``s2r replay`` on the log and keeps the frames, states, stamps and logged actions the virtual
@@ -45,24 +46,54 @@ def capture(log: Path, out: Path, bundle: Path) -> None:
     print(json.dumps(dict(out=str(out), frames=int(len(dump["imgs"])))))
 
 
-def score_look(policy, cap: Path, k: int) -> dict:
-    """One look: the re-aim (s2r.gap.reaim) and the headline's components at (0, 0) beside it."""
-    import torch
-
-    from s2r import contract
-    from s2r.gap.metrics import TTA_VIEWS, tta_views
-    from s2r.gap.reaim import components, reaim
-
+def load_capture(cap: Path) -> tuple:
+    """A capture's frames, states, stamps and logged actions (NaN rows where a frame had none or no joint state)."""
     d = np.load(cap / "frames.npz")
-    imgs, st, t, L = d["imgs"], d["states"], d["times"], d["L"].copy()
+    L = d["L"].copy()
     if "lags" in d:  # a capture from before the replay masked the frames without a joint state itself
         L[d["lags"] < 0] = np.nan
-    S, scale = torch.from_numpy(st), np.asarray(policy.meta["action"]["scale_from_normalized"], np.float32)
+    return d["imgs"], d["states"], d["times"], L
+
+
+def policy_at(policy, states: np.ndarray):
+    """The bundle's action on frames, each at its own state."""
+    import torch
+
+    S = torch.from_numpy(states)
 
     def act(im):
         with torch.no_grad(), torch.jit.optimized_execution(False):
             return policy.module.features_and_action(torch.from_numpy(im), S)[1].numpy()
+    return act
 
+
+def split_look(policy, cap: Path, k: int) -> dict:
+    """The re-aim on the log's far and near frames apart (the tcp's height about its median over the frames with a
+    logged action): a camera turned on its mount moves near and far things alike, one moved on it moves near ones
+    more (about f * t / depth), so a moved camera should re-aim further on the near frames."""
+    from s2r import contract
+    from s2r.gap.reaim import reaim
+
+    imgs, st, t, L = load_capture(cap)
+    scale = np.asarray(policy.meta["action"]["scale_from_normalized"], np.float32)
+    z = st[:, contract.STATE.index("tcp_pose.z")]
+    med = float(np.median(z[np.isfinite(L).all(1)]))
+    out = {}
+    for name, m in (("far", z >= med), ("near", z < med)):
+        r = reaim(policy_at(policy, st[m]), imgs[m], st[m], L[m], t[m], scale, k)
+        out[name] = dict(shift=r["shift_px"], tcp_z_median=float(np.median(z[m])), frames=int(m.sum()))
+    return out
+
+
+def score_look(policy, cap: Path, k: int) -> dict:
+    """One look: the re-aim (s2r.gap.reaim) and the headline's components at (0, 0) beside it."""
+    from s2r import contract
+    from s2r.gap.metrics import TTA_VIEWS, tta_views
+    from s2r.gap.reaim import components, reaim
+
+    imgs, st, t, L = load_capture(cap)
+    scale = np.asarray(policy.meta["action"]["scale_from_normalized"], np.float32)
+    act = policy_at(policy, st)
     r = reaim(act, imgs, st, L, t, scale, k)
     ok, qw = np.isfinite(L).all(1), contract.STATE.index("tcp_pose.qw")
     views = tta_views(imgs, t)
@@ -86,11 +117,12 @@ def main() -> None:
     c.add_argument("--log", type=Path, required=True)
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--bundle", type=Path, default=ROOT / "s2r" / "pretrained" / "gen3_grasp_dice")
-    s = sub.add_parser("score")
-    s.add_argument("--bundle", type=Path, required=True)
-    s.add_argument("--k", type=int, required=True, help="the policy's approach share (the headline's pick)")
-    s.add_argument("--caps", type=Path, nargs="+", required=True, help="capture folders, one a look")
-    s.add_argument("--out", type=Path, required=True)
+    for name in ("score", "split"):
+        s = sub.add_parser(name)
+        s.add_argument("--bundle", type=Path, required=True)
+        s.add_argument("--k", type=int, required=True, help="the policy's approach share (the headline's pick)")
+        s.add_argument("--caps", type=Path, nargs="+", required=True, help="capture folders, one a look")
+        s.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     if args.cmd == "capture":
         return capture(args.log, args.out, args.bundle)
@@ -102,6 +134,11 @@ def main() -> None:
     policy = load_policy(args.bundle, with_reference=False)
     res = json.loads(args.out.read_text()) if args.out.exists() else {}
     for cap in args.caps:
+        if args.cmd == "split":
+            res.setdefault(cap.name, split_look(policy, cap, args.k))
+            write_json(args.out, res)
+            print(args.bundle.name, cap.name, res[cap.name], flush=True)
+            continue
         if cap.name not in res:
             res[cap.name] = dict(score_look(policy, cap, args.k), k=args.k)
             res[cap.name]["reaimed"] = mix(res[cap.name]["full"], args.k)
