@@ -552,21 +552,22 @@ def test_empty_compressed_frames_are_named_not_left_to_opencv():
             decode_compressed({"format": fmt, "data": data})
 
 
-def test_a_log_that_reads_as_a_camera_off_its_calibration_says_so():
-    from s2r.deploy.replayer import _caution_camera
+def test_a_log_that_reads_as_a_camera_off_its_calibration_gets_no_prediction():
+    from s2r.deploy.replayer import _refuse_camera
     from s2r.gap.reaim import CAMERA_OFF_PX, camera_off
 
     assert camera_off(dict(shift_px=[15, -2]), 64) == 15 and camera_off(dict(shift_px=[-3, 7]), 64) is None
     assert camera_off(dict(shift_px=[0, -16]), 128) == CAMERA_OFF_PX and camera_off(dict(shift_px=None), 64) is None
-    rep = dict(gap=dict(reaim=dict(shift_px=[15, -2], camera_off_px=15)),
-               prediction=dict(predicted_success=0.7, caution="an earlier one"))
-    _caution_camera(rep)
-    assert rep["prediction"]["caution"].startswith("an earlier one; the frames read as a camera about 15 px")
-    assert "+15, -2 px" in rep["prediction"]["caution"]
-    refused = dict(gap=dict(reaim=dict(shift_px=[-12, 8], camera_off_px=12)), prediction=dict(predicted_success=None))
-    _caution_camera(refused)
-    assert "about 12 px" in refused["prediction"]["caution"]
+    made = dict(predicted_success=0.7, interval95=[0.6, 0.8], caution="an earlier one")
+    rep = dict(gap=dict(reaim=dict(shift_px=[15, -2], camera_off_px=15)), prediction=dict(made))
+    _refuse_camera(rep)
+    assert rep["prediction"]["predicted_success"] is None and rep["prediction"]["unvalidated"] == made
+    assert "a camera about 15 px" in rep["prediction"]["note"] and "+15, -2 px" in rep["prediction"]["note"]
+    refused = dict(gap=dict(reaim=dict(shift_px=[-12, 8], camera_off_px=12)),
+                   prediction=dict(predicted_success=None, note="outside the calibrated range"))
+    _refuse_camera(refused)
+    assert refused["prediction"]["note"].startswith("outside the calibrated range; the frames read as a camera")
     for calm in (dict(shift_px=[3, 1], camera_off_px=None), None):
-        rep = dict(gap=dict(reaim=calm), prediction=dict(predicted_success=0.7))
-        _caution_camera(rep)
-        assert "caution" not in rep["prediction"]
+        rep = dict(gap=dict(reaim=calm), prediction=dict(made))
+        _refuse_camera(rep)
+        assert rep["prediction"] == made

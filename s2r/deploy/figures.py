@@ -208,8 +208,6 @@ def markdown_report(report: dict) -> str:
                     lines += ["", f"Caution: {pred['caution']}."]
             elif pred.get("note"):
                 lines += ["", f"`{t['topic']}`: no predicted success: {pred['note']}"]
-                if pred.get("caution"):
-                    lines += ["", f"Caution: {pred['caution']}."]
         for t in f["topics"]:
             if t.get("figures"):
                 lines += ["", f"### `{t['topic']}`", "", f"Crop: {t['crop']['note']}", ""]

@@ -414,7 +414,7 @@ class Replayer:
         rep.update(gap=gap, action_mean=A.mean(0).tolist(), prediction=predicted_success(self.p.calibration, gap),
                    object=object_report(self.joints.grasp(), self.meta))
         _caution_object(rep)
-        _caution_camera(rep)
+        _refuse_camera(rep)
         if self.cfg.figures:
             rep["figures"] = self.figures(ts, F, A / self.scale, ood, out_dir, path)
         return rep
@@ -538,18 +538,22 @@ def _caution_object(rep: dict) -> None:
     pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
 
 
-def _caution_camera(rep: dict) -> None:
-    """A log whose frames read as a camera off its calibration (the re-aim's ``camera_off_px``) says so beside its
-    prediction, made or not: how much of a miscalibration the closed loop tolerates depends on its direction, which
-    no open-loop score tried here predicts (docs/decisions.md, 2026-12-24)."""
+def _refuse_camera(rep: dict) -> None:
+    """A log whose frames read as a camera off its calibration (the re-aim's ``camera_off_px``) gets no predicted
+    success, as a gap outside the calibrated range gets none: on eight such looks every score tried here, and the
+    simulator run on frames moved by the re-aim's offset, missed the closed loop by up to 36 points either way
+    (checks AA-AC, docs/decisions.md, 2026-12-24). The value the calibration gives stays under ``unvalidated``."""
     r = rep["gap"].get("reaim") or {}
     if not r.get("camera_off_px"):
         return
     pred, (du, dv) = rep["prediction"], r["shift_px"]
     why = (f"the frames read as a camera about {r['camera_off_px']} px (at 64 wide) off its calibration (the re-aim "
-           f"moves them {du:+d}, {dv:+d} px): the closed loop tolerates such an offset by its direction, which this "
-           "score does not see, so check the camera's hand-eye calibration before trusting the level")
-    pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
+           f"moves them {du:+d}, {dv:+d} px), where no score here predicts the closed loop (it tolerates such an "
+           "offset by its direction): check the camera's hand-eye calibration and log again")
+    if pred.get("predicted_success") is not None:
+        rep["prediction"] = dict(predicted_success=None, note=why, unvalidated=pred)
+    else:
+        pred["note"] = f"{pred['note']}; {why}" if pred.get("note") else why
 
 
 def _calibration_note(st: TopicSettings, intr: Optional[dict]) -> str:
