@@ -11,7 +11,7 @@ falls. At the offset found, the headline's own components are computed on the sh
 TTA-graded pad misses and the TTA premature closes (s2r.gap.metrics.open_loop_agreement).
 
 The offset is also a reading of the camera: in the tables' logs a camera off its calibration gives 8-21 pixels at
-64 on the larger axis, every other look 4 at most. numpy, s2r.contract and s2r.gap only: the policy comes in as a
+64 on the larger axis, every other look 7 at most (5 or less for all but one pair). numpy, s2r.contract and s2r.gap only: the policy comes in as a
 function, as the replay runs it.
 """
 
@@ -31,7 +31,7 @@ STEPS = (4, 2, 1)
 
 CAMERA_OFF_PX = 8
 """a re-aim offset this large on its larger axis (pixels of a 64-pixel-wide frame) reads as a camera off its
-calibration: the tables' miscalibrated cameras gave 8-21, every other look 4 at most (docs/decisions.md, 2026-12-24)"""
+calibration: the tables' miscalibrated cameras gave 8-21, every other look 7 at most (docs/decisions.md, 2026-12-24)"""
 
 Act = Callable[[np.ndarray], np.ndarray]
 """(images [N, H, W, C] uint8, the log's frames shifted) -> actions [N, A] in controller units, at the frames' states"""
