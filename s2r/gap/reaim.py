@@ -11,8 +11,8 @@ falls. At the offset found, the headline's own components are computed on the sh
 TTA-graded pad misses and the TTA premature closes (s2r.gap.metrics.open_loop_agreement).
 
 The offset is also a reading of the camera: in the tables' logs a camera off its calibration gives 8-21 pixels at
-64 on the larger axis, every other look 7 at most (5 or less for all but one pair). numpy, s2r.contract and s2r.gap only: the policy comes in as a
-function, as the replay runs it.
+64 on the larger axis, every other look 7 at most (5 or less for all but one pair). numpy, s2r.contract and
+s2r.gap only: the policy comes in as a function, as the replay runs it.
 """
 
 from __future__ import annotations
