@@ -2,8 +2,10 @@
 
 Topics: ``/hand_camera/color/image_raw/compressed`` (sensor_msgs/msg/CompressedImage, JPEG),
 ``/hand_camera/color/camera_info`` (sensor_msgs/msg/CameraInfo), ``/joint_states`` (sensor_msgs/msg/JointState)
-and ``/s2r/action`` (std_msgs/msg/Float64MultiArray: the action taken, controller units). Episodes are driven by
-the scripted expert, or by an exported bundle with ``--policy``.
+and ``/s2r/action`` (std_msgs/msg/Float64MultiArray: the action taken, controller units); with ``--depth``, the
+depth registered to the colour camera as an RGB-D camera's driver publishes it
+(``/hand_camera/aligned_depth_to_color/image_raw``, sensor_msgs/msg/Image 16UC1 in millimetres, with its
+CameraInfo). Episodes are driven by the scripted expert, or by an exported bundle with ``--policy``.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from s2r.progress import tqdm
 IMAGE_TOPIC = "/hand_camera/color/image_raw/compressed"
 INFO_TOPIC = "/hand_camera/color/camera_info"
 JPEG_FORMAT = "rgb8; jpeg compressed bgr8"
+DEPTH_TOPIC = "/hand_camera/aligned_depth_to_color/image_raw"
+DEPTH_INFO_TOPIC = "/hand_camera/aligned_depth_to_color/camera_info"
 
 
 @dataclass
@@ -40,6 +44,9 @@ class RecordConfig:
     log_size: int = 256
     """rendered size of the logged frames (a real camera logs more pixels than the policy takes)"""
     jpeg_quality: int = 90
+    depth: bool = False
+    """also log the wrist camera's depth, registered to the colour frames (16UC1, mm; DEPTH_TOPIC): the Gen3's
+    camera is RGB-D. The colour frames are the same bytes with or without it"""
     compression: str = "zstd"
     torch_threads: int = 2
     """threads of the bundle's inference (with --policy)"""
@@ -62,7 +69,7 @@ def run(cfg: RecordConfig) -> dict:
             policy = load_policy(cfg.policy, with_reference=False)
         except BundleError as e:
             raise UserError(str(e)) from None
-    env = make_env(replace(cfg.env, obs_mode="rgb", image_size=cfg.log_size))
+    env = make_env(replace(cfg.env, obs_mode="rgbd" if cfg.depth else "rgb", image_size=cfg.log_size))
     out, written = Path(cfg.out), {}
     # a temporary file of its own (mkstemp), renamed over OUT when whole: two `s2r transfer` runs sharing a folder
     # may record one domain's log at once, and each then writes the same bytes instead of both into one file
@@ -93,6 +100,8 @@ def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
                 rgb = obs["sensor_data"]["hand_camera"]["rgb"][0].cpu().numpy()
                 K = rc.get_intrinsic_matrix()
                 jpg, q = write_observation(w, sch, t_ns, rgb, K, u.agent.robot, cfg)
+                if cfg.depth:
+                    write_depth(w, sch, t_ns, obs["sensor_data"]["hand_camera"]["depth"][0].cpu().numpy(), K, cfg)
                 frames += 1
                 if step == cfg.env.max_episode_steps:
                     break
@@ -121,12 +130,8 @@ def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig)
     from s2r.deploy.ros2msgs import header
 
     h = header(t_ns, contract.CAMERA_FRAME)
-    w.write_message(INFO_TOPIC, sch["sensor_msgs/msg/CameraInfo"], {
-        "header": h, "height": cfg.log_size, "width": cfg.log_size, "distortion_model": "plumb_bob",
-        "d": [0.0] * 5, "k": K.reshape(-1).tolist(), "r": np.eye(3).reshape(-1).tolist(),
-        "p": np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(), "binning_x": 0, "binning_y": 0,
-        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
-        log_time=t_ns, publish_time=t_ns)
+    w.write_message(INFO_TOPIC, sch["sensor_msgs/msg/CameraInfo"], camera_info(h, K, cfg.log_size),
+                    log_time=t_ns, publish_time=t_ns)
     ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
     jpg = jpg.tobytes()
     w.write_message(IMAGE_TOPIC, sch["sensor_msgs/msg/CompressedImage"],
@@ -137,6 +142,28 @@ def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig)
         "velocity": robot.get_qvel()[0].cpu().numpy().astype(float).tolist(), "effort": []},
         log_time=t_ns, publish_time=t_ns)
     return jpg, q
+
+
+def camera_info(h: dict, K: np.ndarray, size: int) -> dict:
+    """A CameraInfo of an undistorted ``size`` x ``size`` camera with intrinsics K."""
+    return {"header": h, "height": size, "width": size, "distortion_model": "plumb_bob",
+            "d": [0.0] * 5, "k": K.reshape(-1).tolist(), "r": np.eye(3).reshape(-1).tolist(),
+            "p": np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(), "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}
+
+
+def write_depth(w, sch: dict, t_ns: int, depth, K, cfg: RecordConfig) -> None:
+    """The frame's depth (``depth`` [H, W, 1] millimetres) as a 16UC1 Image in the colour camera's frame, and its
+    CameraInfo (the colour camera's: the depth is registered to it), stamped t_ns."""
+    from s2r.deploy.ros2msgs import header
+
+    mm = np.clip(np.asarray(depth)[..., 0], 0, 65535).astype("<u2")
+    h = header(t_ns, contract.CAMERA_FRAME)
+    w.write_message(DEPTH_INFO_TOPIC, sch["sensor_msgs/msg/CameraInfo"], camera_info(h, K, cfg.log_size),
+                    log_time=t_ns, publish_time=t_ns)
+    w.write_message(DEPTH_TOPIC, sch["sensor_msgs/msg/Image"], {
+        "header": h, "height": mm.shape[0], "width": mm.shape[1], "encoding": "16UC1", "is_bigendian": 0,
+        "step": 2 * mm.shape[1], "data": mm.tobytes()}, log_time=t_ns, publish_time=t_ns)
 
 
 def act_as_replay(policy, jpg: bytes, K: np.ndarray, q: np.ndarray, size: int) -> np.ndarray:

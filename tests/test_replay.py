@@ -571,3 +571,38 @@ def test_a_log_that_reads_as_a_camera_off_its_calibration_gets_no_prediction():
         rep = dict(gap=dict(reaim=calm), prediction=dict(made))
         _refuse_camera(rep)
         assert rep["prediction"] == made
+
+
+def test_record_depth_logs_the_registered_depth_and_leaves_the_colour_frames_alone(tmp_path):
+    """`s2r record --depth`: the wrist depth as a 16UC1 Image in the colour camera's frame, with its CameraInfo,
+    which `s2r replay` pairs and reports as a depth stream; the JPEGs are the same bytes as a log without it."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from s2r.record import DEPTH_TOPIC
+
+    def messages(path, topic):
+        with open(path, "rb") as f:
+            return [m for *_, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=[topic])]
+
+    logs = {}
+    for name, extra in (("rgbd", ["--depth"]), ("rgb", [])):
+        logs[name] = tmp_path / f"{name}.mcap"
+        r = run_cli("record", "--out", str(logs[name]), "--episodes", "1", "--seed", "3", "--log-size", "64", *extra)
+        assert r.returncode == 0, r.stderr[-2000:]
+    jpegs = {n: [bytes(m.data) for m in messages(p, IMAGE)] for n, p in logs.items()}
+    assert jpegs["rgbd"] == jpegs["rgb"] and len(jpegs["rgb"]) > 3
+    depth = messages(logs["rgbd"], DEPTH_TOPIC)
+    assert len(depth) == len(jpegs["rgb"]) and not messages(logs["rgb"], DEPTH_TOPIC)
+    d = depth[0]
+    assert (d.encoding, d.height, d.width, d.step, d.header.frame_id) == ("16UC1", 64, 64, 128, "camera_color_frame")
+    mm = np.frombuffer(bytes(d.data), "<u2")
+    assert 200 < np.median(mm) < 600  # the camera 20-60 cm from the table at an episode's start
+    r = run_cli("replay", "--policy", str(ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"), "--mcap",
+                str(logs["rgbd"]), "--out", str(tmp_path / "o"), "--no-reaim", "--no-virtual-loop")
+    assert r.returncode == 0, r.stderr[-2000:]
+    topics = {t["topic"]: t for t in json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]}
+    rep = topics[DEPTH_TOPIC]
+    assert rep["kind"] == "depth" and rep["camera_info"] == DEPTH_TOPIC.replace("image_raw", "camera_info")
+    assert rep["depth"]["valid_fraction"] == 1.0 and 0.1 < rep["depth"]["median_m"] < 0.6
