@@ -575,7 +575,9 @@ def test_a_log_that_reads_as_a_camera_off_its_calibration_gets_no_prediction():
 
 def test_record_depth_logs_the_registered_depth_and_leaves_the_colour_frames_alone(tmp_path):
     """`s2r record --depth`: the wrist depth as a 16UC1 Image in the colour camera's frame, with its CameraInfo,
-    which `s2r replay` pairs and reports as a depth stream; the JPEGs are the same bytes as a log without it."""
+    which `s2r replay` pairs and reports as a depth stream, and from which it reads the camera's mount (here
+    nudged_camera's: turned 0.05-0.065 rad about each axis, moved 10-14 mm along each); the JPEGs are the same bytes
+    as a log without it."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -589,7 +591,8 @@ def test_record_depth_logs_the_registered_depth_and_leaves_the_colour_frames_alo
     logs = {}
     for name, extra in (("rgbd", ["--depth"]), ("rgb", [])):
         logs[name] = tmp_path / f"{name}.mcap"
-        r = run_cli("record", "--out", str(logs[name]), "--episodes", "1", "--seed", "3", "--log-size", "64", *extra)
+        r = run_cli("record", "--out", str(logs[name]), "--episodes", "1", "--seed", "3", "--log-size", "64",
+                    "--profile", "nudged_camera", *extra)
         assert r.returncode == 0, r.stderr[-2000:]
     jpegs = {n: [bytes(m.data) for m in messages(p, IMAGE)] for n, p in logs.items()}
     assert jpegs["rgbd"] == jpegs["rgb"] and len(jpegs["rgb"]) > 3
@@ -606,3 +609,6 @@ def test_record_depth_logs_the_registered_depth_and_leaves_the_colour_frames_alo
     rep = topics[DEPTH_TOPIC]
     assert rep["kind"] == "depth" and rep["camera_info"] == DEPTH_TOPIC.replace("image_raw", "camera_info")
     assert rep["depth"]["valid_fraction"] == 1.0 and 0.1 < rep["depth"]["median_m"] < 0.6
+    mount = rep["camera_mount"]
+    assert all(0.045 < w < 0.07 for w in mount["tilt_rad"]) and 0.008 < mount["along_view_m"] < 0.016, mount
+    assert "turned +0.0" in (tmp_path / "o" / "report.md").read_text()

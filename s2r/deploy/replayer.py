@@ -27,6 +27,8 @@ from .reader import LogError, camera_info, classify, info_topic_for, iter_messag
 ACTION_TOPIC = "/s2r/policy_action"
 OOD_TOPIC = "/s2r/ood_score"
 VIRTUAL_LOOP_MAX_FRAMES = 8192
+MOUNT_MAX_FRAMES = 600
+"""depth frames kept for the camera mount's reading (at most 128 wide: under 40 MB)"""
 """the frames a topic keeps for the virtual loop (s2r.gap.virtual_loop; 12 KB each at 64 px, 100 MB at most): a
 longer log's episodes are re-driven on its first ones"""
 
@@ -59,6 +61,9 @@ class TopicAccumulators:
     actions: list = field(default_factory=list)
     color: ColorStats = field(default_factory=ColorStats)
     depth: list = field(default_factory=list)
+    mount: list = field(default_factory=list)
+    """per depth frame with intrinsics (up to MOUNT_MAX_FRAMES), (stamp, depth [h, w] m at most 128 wide, 3x3 K at
+    that size): the camera mount's reading (s2r.deploy.mount)"""
     samples: list = field(default_factory=list)  # (original, adapted, scale) for figures
     reasons: dict = field(default_factory=dict)
     """why frames failed: reason -> count"""
@@ -176,7 +181,7 @@ class Replayer:
         # consumed as they come: each full-size frame is freed once adapted, not held for the whole batch
         results = self.pool.map(lambda a: self._decode_adapt(st, a[0], a[1]), [(m, i) for m, i, _ in pend])
         imgs, times, thumbs = [], [], []
-        for (m, _, t), (d, img) in zip(pend, results):
+        for (m, intr, t), (d, img) in zip(pend, results):
             if isinstance(d, UnsupportedEncoding):
                 acc.unsupported = str(d)
                 acc.failed_frames += 1
@@ -188,6 +193,8 @@ class Replayer:
             if d.kind == "depth":
                 v = d.image[np.isfinite(d.image) & (d.image > 0)]
                 acc.depth.append((float(np.median(v)) if v.size else float("nan"), float(v.size) / d.image.size))
+                if intr and "fx" in intr and len(acc.mount) < MOUNT_MAX_FRAMES:
+                    acc.mount.append(_mount_frame(t, d.image, intr))
                 acc.frames += 1
                 acc.times.append(t)
                 continue
@@ -383,6 +390,7 @@ class Replayer:
             rep["depth"] = dict(median_m=_finite(np.nanmedian(med)) if med else None,
                                 valid_fraction=float(np.mean([d[1] for d in acc.depth])) if acc.depth else None,
                                 note="depth stream: the policy takes RGB, so depth is reported, not evaluated")
+            rep["camera_mount"] = self._mount(acc)
             return rep
         rep["failure_reasons"] = acc.reasons or None
         rep["state"] = self._state_note(acc)
@@ -481,6 +489,16 @@ class Replayer:
             out["note"] = f"re-driven on the first {len(imgs)} of {frames} frames (VIRTUAL_LOOP_MAX_FRAMES)"
         return out
 
+    def _mount(self, acc: TopicAccumulators) -> dict:
+        """The camera's mount read from the depth frames that have a joint state (s2r.deploy.mount)."""
+        from .mount import mount_error
+
+        if not acc.mount:
+            return mount_error([]) | dict(note="no CameraInfo for the depth stream: the mount cannot be read")
+        states, lags = self.joints.states([t for t, _, _ in acc.mount], self.state.numpy())
+        i = contract.STATE.index("tcp_pose.x")
+        return mount_error([(d, K, states[k, i:i + 7]) for k, (_, d, K) in enumerate(acc.mount) if lags[k] >= 0])
+
     def _reaim(self, kept: tuple, frames: int) -> dict:
         """The frames kept (_kept), re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint
         state are left out. The criterion's approach share is the bundle's calibrated phase mix where it has one."""
@@ -509,6 +527,16 @@ class Replayer:
             actions=actions_figure(t, A, self.ref["action_sample"], self.meta["action"]["layout"],
                                    Path(f"{base}__actions.png"), topic))
         return {k: Path(v).name for k, v in figs.items()}
+
+
+def _mount_frame(t: int, depth: np.ndarray, intr: dict) -> tuple:
+    """A depth frame for the mount's reading: every s-th pixel so that it is at most 128 wide, and K at that size
+    (the decoded frame may already be reduced from the CameraInfo's size)."""
+    img = depth[..., 0] if depth.ndim == 3 else depth
+    s = max(1, -(-img.shape[1] // 128))
+    k = img.shape[1] / (intr.get("width") or img.shape[1]) / s  # CameraInfo pixels -> kept pixels
+    K = np.array([[intr["fx"] * k, 0, intr["cx"] * k], [0, intr["fy"] * k, intr["cy"] * k], [0, 0, 1]])
+    return t, np.ascontiguousarray(img[::s, ::s], np.float32), K
 
 
 def _logged_rows(logged: dict, times, width: int) -> tuple[np.ndarray, np.ndarray]:

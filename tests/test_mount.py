@@ -1,0 +1,48 @@
+"""The camera mount read from the table plane in a depth log (s2r.deploy.mount), on depth frames ray-cast here from
+a camera turned and moved by a known amount."""
+
+import numpy as np
+import pytest
+
+from s2r import contract
+from s2r.deploy.mount import mount_error
+
+
+def rotation(w) -> np.ndarray:
+    """The rotation of the vector ``w`` (axis times angle), by Rodrigues' formula."""
+    th = np.linalg.norm(w)
+    k = np.asarray(w) / th
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(th) * kx + (1 - np.cos(th)) * kx @ kx
+
+
+def table_depth(tcp, omega, t, K, size=64, dice=True) -> np.ndarray:
+    """The depth (m) a camera at the nominal mount turned by ``omega`` and moved by ``t`` (its optical frame) sees of
+    the base's z = 0 plane, with a 2 cm dice-like patch nearer the camera in the middle."""
+    R, c = contract.camera_poses(np.asarray(tcp, np.float64)[None])
+    Rt, ct = R[0] @ rotation(omega), c[0] + R[0] @ np.asarray(t)
+    v, u = np.mgrid[0:size, 0:size]
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], -1)
+    depth = -ct[2] / (rays @ Rt.T)[..., 2]  # along the optical z: the ray's z is 1
+    if dice:
+        depth[26:38, 26:38] -= 0.02
+    return depth
+
+
+@pytest.mark.parametrize("omega, t", [((0.06, -0.04, 0.0), (0.0, 0.0, 0.012)),
+                                      ((-0.08, 0.03, 0.02), (0.004, -0.003, -0.01)),
+                                      ((1e-9, 0.0, 0.0), (0.0, 0.0, 0.0))])
+def test_the_mount_is_read_from_the_table_plane(omega, t):
+    K = contract.camera_matrix(64)
+    tcps = [[0.42, 0.03, h, 0.0, 1.0, 0.0, 0.0] for h in (0.02, 0.06, 0.11)]
+    r = mount_error([(table_depth(p, omega, t, K), K, np.array(p)) for p in tcps])
+    assert r["tilt_rad"] == pytest.approx(omega[:2], abs=2e-3) and r["along_view_m"] == pytest.approx(t[2], abs=1e-3)
+    assert r["frames"] == 3 and r["points"] > 1500  # the dice-like patch left out, the table kept
+
+
+def test_no_frames_or_no_table_in_view_is_said():
+    assert mount_error([])["tilt_rad"] is None and "joint state" in mount_error([])["note"]
+    K = contract.camera_matrix(64)
+    far = np.full((64, 64), 3.0)  # nothing near the base's z = 0
+    r = mount_error([(far, K, np.array([0.42, 0.03, 0.06, 0.0, 1.0, 0.0, 0.0]))])
+    assert r["tilt_rad"] is None and "too few pixels" in r["note"]
