@@ -1,0 +1,95 @@
+"""How well `s2r replay` reads the wrist camera's mount from a depth log (s2r.deploy.mount), episode by episode.
+
+For each domain, `s2r record --depth` logs N expert episodes, and each episode's depth frames, with their joint
+states and CameraInfo as the log holds them, are read by s2r.deploy.mount.mount_error. The readings' mean and spread
+are set beside the domain's camera ranges: a domain samples each episode's offsets uniformly in its ranges, so the
+mean should sit at their centre and the spread at a uniform's (width / sqrt(12)).
+
+    python scripts/check_mount.py --domains full nudged_camera PATH.yaml ... --out DIR [--episodes 10] \
+        [--results results/mount_<date>.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.io import write_json  # noqa: E402
+
+
+def read_log(path: Path) -> list[list[tuple]]:
+    """The log's depth frames as mount_error takes them, (depth m, K, tcp pose), grouped by episode (a gap of more
+    than two frame periods between stamps)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from s2r import contract
+    from s2r.record import DEPTH_INFO_TOPIC, DEPTH_TOPIC
+
+    depth, info, joints = {}, {}, {}
+    with open(path, "rb") as f:
+        for _, ch, m, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=[DEPTH_TOPIC, DEPTH_INFO_TOPIC, "/joint_states"]):
+            if ch.topic == DEPTH_TOPIC:
+                depth[m.log_time] = np.frombuffer(bytes(msg.data), "<u2").reshape(msg.height, msg.width) / 1000.0
+            elif ch.topic == DEPTH_INFO_TOPIC:
+                info[m.log_time] = np.array(msg.k).reshape(3, 3)
+            else:
+                joints[m.log_time] = np.array(msg.position)
+    stamps = sorted(depth)
+    period = min(np.diff(stamps)) if len(stamps) > 1 else 1
+    episodes, cur = [], []
+    for k, t in enumerate(stamps):
+        if cur and t - stamps[k - 1] > 2 * period:
+            episodes.append(cur)
+            cur = []
+        q = joints[t]
+        cur.append((depth[t], info[t], np.asarray(contract.tcp_pose(q[:len(contract.ARM_JOINTS)]))))
+    return episodes + [cur]
+
+
+def check_domain(domain: str, out: Path, episodes: int, seed: int) -> dict:
+    from s2r.deploy.mount import mount_error
+
+    log = out / f"{Path(domain).stem}.mcap"
+    if not log.exists():
+        subprocess.run([sys.executable, "-m", "s2r", "record", "--out", str(log), "--episodes", str(episodes),
+                        "--seed", str(seed), "--log-size", "64", "--depth", "--profile", domain], check=True,
+                       cwd=ROOT)
+    reads = [mount_error(ep) for ep in read_log(log)]
+    est = np.array([r["tilt_rad"] + [r["along_view_m"]] for r in reads if r["tilt_rad"] is not None])
+    return dict(domain=domain, episodes=len(reads), read=len(est), mean=est.mean(0).tolist(), sd=est.std(0).tolist(),
+                per_episode=est.round(5).tolist(), order=["tilt_x_rad", "tilt_y_rad", "along_view_m"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--domains", nargs="+", required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=4_000_000)
+    ap.add_argument("--results", type=Path)
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for d in a.domains:
+        rows.append(check_domain(d, a.out, a.episodes, a.seed))
+        m, s = rows[-1]["mean"], rows[-1]["sd"]
+        print(f"{d}: tilt x {m[0]:+.4f} (sd {s[0]:.4f}), y {m[1]:+.4f} (sd {s[1]:.4f}) rad; along the view "
+              f"{m[2] * 1000:+.1f} mm (sd {s[2] * 1000:.1f}); {rows[-1]['read']} of {rows[-1]['episodes']} episodes")
+    if a.results:
+        write_json(a.results, dict(command="python scripts/check_mount.py " + " ".join(sys.argv[1:]),
+                                   date=time.strftime("%Y-%m-%d"), domains=rows))
+
+
+if __name__ == "__main__":
+    main()
