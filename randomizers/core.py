@@ -27,7 +27,8 @@ class ProfileError(ValueError, UserError):
 
 @dataclass
 class Range:
-    """A distribution over a scalar (or a fixed-size vector): uniform, loguniform, normal (clipped), choice."""
+    """A distribution over a scalar (or a fixed-size vector): uniform, loguniform, normal (clipped), choice, or one
+    distribution per component (``per_axis``, for a vector such as the camera's offset)."""
 
     dist: str = "uniform"
     low: float = 0.0
@@ -35,8 +36,10 @@ class Range:
     mean: float = 0.0
     std: float = 0.0
     choices: Optional[list] = None
+    parts: Optional[list] = None
+    """per_axis: one Range per component, drawn in order"""
 
-    DISTS = ("uniform", "loguniform", "normal", "choice", "fixed")
+    DISTS = ("uniform", "loguniform", "normal", "choice", "fixed", "per_axis")
 
     def validate(self, key: str) -> None:
         if self.dist not in self.DISTS:
@@ -49,13 +52,17 @@ class Range:
             raise ProfileError(f"{key}: negative std {self.std}")
         if self.dist == "choice" and not self.choices:
             raise ProfileError(f"{key}: choice needs a non-empty list")
+        if self.dist == "per_axis" and (not self.parts or any(p.dist not in PER_AXIS for p in self.parts)):
+            raise ProfileError(f"{key}: per_axis needs a list of ranges, one per component, each [min, max], "
+                               "{loguniform: [min, max]} or {fixed: x}")
 
-    KINDS = ("uniform", "loguniform", "normal", "choice", "fixed")
+    KINDS = ("uniform", "loguniform", "normal", "choice", "fixed", "per_axis")
 
     @classmethod
     def parse(cls, spec: Any, key: str) -> "Range":
         """``[lo, hi]`` (uniform), ``{uniform|loguniform: [lo, hi]}``, ``{normal: [mean, std], clip: [lo, hi]}``,
-        ``{choice: [...]}``, ``{fixed: x}``. A bare number is refused: this parameter is sampled, say how."""
+        ``{choice: [...]}``, ``{fixed: x}``, ``{per_axis: [spec, spec, ...]}`` (a vector's components each from its own
+        spec). A bare number is refused: this parameter is sampled, say how."""
         try:
             if isinstance(spec, Range):
                 r = spec
@@ -68,7 +75,13 @@ class Range:
                 extra = set(spec) - set(cls.KINDS) - {"clip"}
                 if extra:
                     raise ProfileError(f"{key}: unknown field(s) {', '.join(sorted(extra))}")
-                if "fixed" in spec:
+                if "per_axis" in spec:
+                    if not isinstance(spec["per_axis"], (list, tuple)):
+                        raise ProfileError(f"{key}: per_axis takes a list of ranges, got {spec['per_axis']!r}")
+                    parts = [cls.parse(s, f"{key}[{i}]") for i, s in enumerate(spec["per_axis"])]
+                    r = cls("per_axis", min(p.bounds[0] for p in parts) if parts else 0.0,
+                            max(p.bounds[1] for p in parts) if parts else 0.0, parts=parts)
+                elif "fixed" in spec:
                     r = cls("fixed", float(spec["fixed"]), float(spec["fixed"]))
                 elif "choice" in spec:
                     r = cls("choice", choices=list(spec["choice"]))
@@ -91,6 +104,13 @@ class Range:
         return r
 
     def sample(self, rng: np.random.Generator, size: Optional[int | tuple] = None):
+        if self.dist == "per_axis":
+            if size != len(self.parts):
+                raise ProfileError(f"a per_axis range of {len(self.parts)} components drawn as {size!r}")
+            # one uniform draw per component, a fixed one's too: the components that are ranges, and every parameter
+            # drawn after this one, get the numbers they would get without the fixed ones (the same episodes but
+            # for what was fixed), and parts all [lo, hi] draw exactly what [lo, hi] of the vector draws
+            return np.array([p.from_unit(u) for p, u in zip(self.parts, rng.random(size))], dtype=float)
         if self.dist == "fixed":
             return np.full(size, self.low) if size is not None else self.low
         if self.dist == "uniform":
@@ -102,12 +122,23 @@ class Range:
         idx = rng.integers(0, len(self.choices), size)
         return np.asarray(self.choices, dtype=object)[idx] if size is not None else self.choices[int(idx)]
 
+    def from_unit(self, u: float) -> float:
+        """The value at ``u`` in [0, 1) of a uniform, loguniform or fixed range (numpy's own arithmetic)."""
+        if self.dist == "fixed":
+            return self.low
+        if self.dist == "uniform":
+            return self.low + (self.high - self.low) * u
+        lo, hi = math.log(self.low), math.log(self.high)
+        return float(np.exp(lo + (hi - lo) * u))
+
     @property
     def bounds(self) -> tuple[float, float]:
         """The smallest and largest value it can draw (a choice's among its choices)."""
         return (min(self.choices), max(self.choices)) if self.dist == "choice" else (self.low, self.high)
 
     def to_spec(self):
+        if self.dist == "per_axis":
+            return {"per_axis": [p.to_spec() for p in self.parts]}
         if self.dist == "fixed":
             return {"fixed": self.low}
         if self.dist == "uniform":
@@ -117,6 +148,10 @@ class Range:
         if self.dist == "normal":
             return {"normal": [self.mean, self.std], "clip": [self.low, self.high]}
         return {"choice": list(self.choices)}
+
+
+PER_AXIS = ("uniform", "loguniform", "fixed")
+"""the kinds a per_axis component may be: each is drawn from one uniform number"""
 
 
 def axis_seed(episode_seed: int, axis: str, stream: int = 0) -> np.random.Generator:

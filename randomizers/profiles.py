@@ -104,7 +104,7 @@ def _read_file(path: Path) -> dict:
 def resolve(profile: str | dict) -> tuple[str, dict, dict]:
     """A profile name, domain name, file or dict -> (name, axis -> 'off' | overrides, render settings)."""
     if isinstance(profile, dict):
-        data, name = copy.deepcopy(profile), "custom"
+        data, name = copy.deepcopy(profile), str(profile.get("name") or "custom")
     elif profile in PROFILES:
         return profile, copy.deepcopy(PROFILES[profile]), {}
     else:
@@ -158,3 +158,29 @@ def load_profile(profile: str | dict = "full", axes: Optional[str | list[str]] =
         on = s != "off" and (keep is None or axis in keep)
         set_.axes.append(cls(s if isinstance(s, dict) else {}, enabled=on))
     return set_
+
+
+NOMINAL_CAMERA = dict(offset_xyz={"fixed": 0.0}, offset_rpy={"fixed": 0.0}, fov_delta={"fixed": 0.0},
+                      exposure={"fixed": 1.0}, gamma={"fixed": 1.0}, white_balance={"fixed": 1.0},
+                      noise_std={"fixed": 0.0}, blur_sigma={"fixed": 0.0}, jpeg_prob=0.0)
+"""the camera axis at its calibration: what a profile with the camera off renders (the sensor model an identity)"""
+
+
+def with_mount(profile: str | dict, tilt_rad: tuple[float, float], along_view_m: float) -> dict:
+    """``profile`` with its wrist camera mounted as a depth log reads it (s2r.deploy.mount): the turn about the optical
+    x and y axes and the move along the view fixed at the reading; what a table plane does not show (the turn about
+    the view axis, the move across it) and the sensor model drawn as ``profile`` draws them (at the calibration where
+    its camera axis is off). The same seeds give the same episodes as ``profile`` but for those three numbers."""
+    name, out, render = resolve(profile)
+    cam = dict(out["camera"]) if isinstance(out["camera"], dict) else dict(NOMINAL_CAMERA)
+    ranges = AXES["camera"](cam).ranges
+
+    def parts(key: str) -> list:
+        r = ranges[key]
+        return [p.to_spec() for p in r.parts] if r.dist == "per_axis" else [r.to_spec()] * 3
+
+    xyz, rpy = parts("offset_xyz"), parts("offset_rpy")
+    cam["offset_rpy"] = {"per_axis": [{"fixed": float(tilt_rad[0])}, {"fixed": float(tilt_rad[1])}, rpy[2]]}
+    cam["offset_xyz"] = {"per_axis": [xyz[0], xyz[1], {"fixed": float(along_view_m)}]}
+    return dict(out, camera=cam, render=render,
+                name=f"{name}, camera mount {tilt_rad[0]:+.3f} / {tilt_rad[1]:+.3f} rad, {along_view_m * 1000:+.1f} mm")

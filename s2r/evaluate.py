@@ -38,6 +38,10 @@ class EvalConfig:
     """move every frame the policy sees right by DU and down by DV pixels as a whole (edge pixels repeated), as a
     camera off its calibration moves it. `s2r replay` reads such an offset from a log (gap.reaim.shift_px, the move
     that makes the log look calibrated to the policy): pass minus it to emulate that camera here"""
+    camera_mount: Optional[tuple[float, float, float]] = None
+    """TILT_X TILT_Y ALONG_M: mount the wrist camera as `s2r replay` read it from a depth log (camera_mount:
+    tilt_rad, along_view_m), the rest of the world as --profile draws it (randomizers.profiles.with_mount): the
+    closed loop a matched camera gives this policy"""
     torch_threads: int = 2
     """threads of the policy's inference in this process"""
     video: Optional[Path] = None
@@ -189,6 +193,12 @@ def run(cfg: EvalConfig) -> dict:
     env.profile = cfg.profile or env.profile
     env.reward_mode = cfg.reward_mode or env.reward_mode
     _check_profile(env, "--profile" if cfg.profile else f"{source}'s profile (pass --profile)")
+    if cfg.camera_mount is not None:
+        from s2r.randomizers.profiles import with_mount
+
+        tx, ty, along = cfg.camera_mount
+        env.profile = with_mount(env.profile, (tx, ty), along)
+        _check_profile(env, "--camera-mount")
     if cfg.ray:
         from s2r.ray_eval import evaluate_on_ray
 
@@ -198,6 +208,8 @@ def run(cfg: EvalConfig) -> dict:
     out = report(res, source=source, profile=env.profile, seed=cfg.seed)
     if tuple(cfg.image_shift) != (0, 0):
         out["image_shift"] = [int(x) for x in cfg.image_shift]
+    if cfg.camera_mount is not None:
+        out["camera_mount"] = [float(x) for x in cfg.camera_mount]
     lo, hi = out["success_ci95"]
     write_json(cfg.out, out)
     print(f"success {sum(res['successes'])}/{cfg.episodes} = {res['success_rate']:.1%} "

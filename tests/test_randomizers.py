@@ -52,6 +52,43 @@ def test_range_parsing_and_validation():
         Range.parse({"loguniform": [0, 1]}, "object.mass")
 
 
+def test_per_axis_ranges_draw_what_the_vector_draws_and_a_fixed_component_keeps_the_rest():
+    """{per_axis: [...]}: a vector's components each from its own spec, one uniform number each, so three [lo, hi]
+    parts give the draws of [lo, hi] itself, and fixing a component leaves the others' draws (and the next
+    parameter's) as they were: the same episode but for what was fixed."""
+    vec, parts = Range.parse([-0.01, 0.01], "k"), Range.parse({"per_axis": [[-0.01, 0.01]] * 3}, "k")
+    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
+    assert np.array_equal(vec.sample(rng_a, 3), parts.sample(rng_b, 3))
+    assert rng_a.random() == rng_b.random()  # the stream after it is the same too
+    fixed = Range.parse({"per_axis": [[-0.01, 0.01], {"fixed": 0.02}, {"loguniform": [0.5, 2.0]}]}, "k")
+    rng_c = np.random.default_rng(7)
+    x = fixed.sample(rng_c, 3)
+    assert x[0] == vec.sample(np.random.default_rng(7), 3)[0] and x[1] == 0.02 and 0.5 <= x[2] <= 2.0
+    assert rng_c.random() == np.random.default_rng(7).random(4)[3]  # the fixed one took its number
+    assert fixed.bounds == (-0.01, 2.0) and Range.parse(fixed.to_spec(), "k").to_spec() == fixed.to_spec()
+    with pytest.raises(ProfileError, match=r"camera.offset_xyz: per_axis needs a list of ranges"):
+        Range.parse({"per_axis": [{"normal": [0, 1]}]}, "camera.offset_xyz")
+    with pytest.raises(ProfileError, match=r"camera.offset_xyz\[1\]: min 2.0 > max 1.0"):
+        Range.parse({"per_axis": [[0, 1], [2, 1]]}, "camera.offset_xyz")
+
+
+def test_with_mount_fixes_what_a_table_plane_shows_and_keeps_what_it_does_not():
+    """randomizers.profiles.with_mount: the tilts about optical x / y and the move along the view fixed at a depth
+    log's reading; the turn about the view, the move across it and the sensor model as the profile draws them."""
+    from s2r.randomizers.profiles import with_mount
+
+    cam = load_profile(with_mount("full", (0.03, -0.01), 0.015)).get("camera")
+    xyz, rpy = cam.ranges["offset_xyz"], cam.ranges["offset_rpy"]
+    assert [p.to_spec() for p in rpy.parts] == [{"fixed": 0.03}, {"fixed": -0.01}, [-0.05, 0.05]]
+    assert [p.to_spec() for p in xyz.parts] == [[-0.01, 0.01], [-0.01, 0.01], {"fixed": 0.015}]
+    assert cam.ranges["exposure"].to_spec() == {"loguniform": [0.7, 1.4]}
+    off = load_profile(with_mount("none", (0.03, -0.01), 0.015))
+    assert off.get("camera").enabled and not off.get("texture").enabled
+    p = off.get("camera").sample(np.random.default_rng(0))
+    assert p["offset_rpy"] == [0.03, -0.01, 0.0] and p["offset_xyz"] == [0.0, 0.0, 0.015]
+    assert (p["exposure"], p["gamma"], p["noise_std"], p["jpeg_quality"]) == (1.0, 1.0, 0.0, 0)
+
+
 def test_profile_files_are_validated(tmp_path):
     good = tmp_path / "p.yaml"
     good.write_text("base: light\nlighting: {ambient: [0.2, 0.3]}\ndynamics: off\n")

@@ -208,7 +208,7 @@ def markdown_report(report: dict) -> str:
                     lines += ["", f"Caution: {pred['caution']}."]
             elif pred.get("note"):
                 lines += ["", f"`{t['topic']}`: no predicted success: {pred['note']}"]
-        lines += [_mount_line(t) for t in f["topics"] if (t.get("camera_mount") or {}).get("tilt_rad")]
+        lines += [_mount_line(t, report["policy"]) for t in f["topics"] if (t.get("camera_mount") or {}).get("tilt_rad")]
         for t in f["topics"]:
             if t.get("figures"):
                 lines += ["", f"### `{t['topic']}`", "", f"Crop: {t['crop']['note']}", ""]
@@ -224,12 +224,14 @@ def _virtual(v: dict | None) -> str:
     return f"{v['success']:.0%} of {v['episodes']}"
 
 
-def _mount_line(t: dict) -> str:
+def _mount_line(t: dict, policy: str) -> str:
     m = t["camera_mount"]
     rx, ry = m["tilt_rad"]
     return (f"\n`{t['topic']}`: the camera's mount reads as turned {rx:+.3f} / {ry:+.3f} rad about its optical x / y "
             f"axes and moved {m['along_view_m'] * 1000:+.1f} mm along its view from its calibration (the table "
-            f"plane in {m['frames']} depth frames)")
+            f"plane in {m['frames']} depth frames). The closed loop of this policy with its camera so mounted in "
+            f"simulation: `s2r eval --policy {policy} --camera-mount {rx:.4f} {ry:.4f} {m['along_view_m']:.4f} "
+            "--out eval.json`")
 
 
 def _shift(r: dict | None) -> str:

@@ -1,0 +1,129 @@
+"""Check AD: does a simulator with the camera mounted as a depth log reads it give a camera look's success?
+
+A depth log shows the wrist camera's two tilts and its move along the view (s2r.deploy.mount, read on the eight
+camera looks' logs in ``results/mount_2026-12-24.json``). For each bundle and each camera look, the bundle runs
+closed loop under its training profile with the camera mounted at that look's reading, by the command
+`s2r replay`'s report gives (`s2r eval --camera-mount TILT_X TILT_Y ALONG_M`): what a plane cannot show (the turn
+about the view, the move across it) is drawn as training drew it. That success is set beside the look's measured
+one (the transfer tables' pairs) and beside the bundle's success under its training profile (no camera
+information at all). One cell at a time, each an `s2r eval` JSON skipped when it exists: a killed run resumes.
+
+    python scripts/check_matched_camera.py --bundles B1 B2 ... --out DIR [--episodes 100] [--measure LOOK ...]
+    python scripts/check_matched_camera.py --bundles ... --out DIR --summary results/check_ad_2026-12-24.json
+
+``--measure`` also runs those looks themselves closed loop (``B__LOOK__closed.json``): a bundle made again checks
+it is the table's bundle by them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from check_camera_emulation import CAMERA_LOOKS, composite, measured  # noqa: E402
+
+MOUNT = ROOT / "results" / "mount_2026-12-24.json"
+SEED = 2000000
+"""the transfer tables' episode seeds (s2r.config.SEEDS.test.start): the same episodes but for the camera"""
+
+
+def readings() -> dict:
+    """look -> its depth logs' mean mount reading (tilt x, tilt y, along the view)."""
+    return {Path(d["domain"]).stem: d["mean"] for d in json.loads(MOUNT.read_text())["domains"]
+            if Path(d["domain"]).stem in CAMERA_LOOKS}
+
+
+def cell_args(look: str) -> list[str]:
+    """The `s2r eval` flags of one cell: a camera look's mount, or the training profile itself."""
+    if look == "training_look":
+        return []
+    tx, ty, along = readings()[look]
+    return ["--camera-mount", f"{tx:.4f}", f"{ty:.4f}", f"{along:.4f}"]
+
+
+def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
+    if path.exists():
+        return
+    cmd = [sys.executable, "-m", "s2r", "eval", "--policy", str(bundle), "--episodes", str(episodes),
+           "--seed", str(SEED), "--num-envs", "2", "--out", str(path), *flags]
+    print(" ".join(cmd[2:]), flush=True)
+    subprocess.run(cmd, check=True)
+
+
+def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str]) -> None:
+    for look in ("training_look", *CAMERA_LOOKS):
+        run_cell(bundle, out / f"{bundle.name}__{look}.json", cell_args(look), episodes)
+    for look in measure:
+        profile = look if (ROOT / "randomizers" / "domains" / f"{look}.yaml").exists() else \
+            str(ROOT / "randomizers" / "domains" / "camera_set" / f"{look}.yaml")
+        run_cell(bundle, out / f"{bundle.name}__{look}__closed.json", ["--profile", profile], episodes)
+
+
+def _rate(path: Path) -> float:
+    return json.loads(path.read_text())["success_rate"]
+
+
+def per_bundle(b: Path, out: Path, meas: dict) -> tuple[list, dict]:
+    from scipy.stats import spearmanr
+
+    emu = {look: _rate(out / f"{b.name}__{look}.json") for look in CAMERA_LOOKS
+           if (out / f"{b.name}__{look}.json").exists()}
+    base = _rate(out / f"{b.name}__training_look.json") if (out / f"{b.name}__training_look.json").exists() else None
+    looks = [c for c in CAMERA_LOOKS if c in emu and (b.name, c) in meas]
+    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)], mount=readings()[c])
+            for c in looks]
+    e, m = np.array([emu[c] for c in looks]), np.array([meas[(b.name, c)] for c in looks])
+    repro = {p.name.split("__")[1]: dict(here=_rate(p), table=meas.get((b.name, p.name.split("__")[1])))
+             for p in sorted(out.glob(f"{b.name}__*__closed.json"))}
+    return rows, dict(
+        looks=len(looks), training_look=base, mean_error=float(np.mean(e - m)) if looks else None,
+        mean_abs_error=float(np.mean(np.abs(e - m))) if looks else None,
+        within_10=int(np.sum(np.abs(e - m) <= 0.10 + 1e-9)),
+        training_look_mean_abs_error=float(np.mean(np.abs(base - m))) if looks and base is not None else None,
+        spearman=float(spearmanr(e, m)[0]) if len(looks) > 2 else None,
+        composite=composite(b.name, emu, meas), reproduced=repro or None)
+
+
+def summary(bundles: list[Path], out: Path) -> dict:
+    meas, rows, per = measured(), [], {}
+    for b in bundles:
+        r, per[b.name] = per_bundle(b, out, meas)
+        rows += r
+    err = np.array([r["emulated"] - r["measured"] for r in rows])
+    return dict(pairs=len(rows), within_10=int(np.sum(np.abs(err) <= 0.10 + 1e-9)),
+                mean_error=float(err.mean()) if len(err) else None,
+                mean_abs_error=float(np.abs(err).mean()) if len(err) else None, per_policy=per, rows=rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bundles", nargs="+", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--measure", nargs="*", default=[], help="looks to run closed loop too (a bundle made again)")
+    ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    if a.summary is None:
+        for b in a.bundles:
+            run_bundle(b, a.out, a.episodes, a.measure)
+        return
+    s = summary(a.bundles, a.out)
+    print(json.dumps({k: v for k, v in s.items() if k != "rows"}, indent=1))
+    doc = json.loads(a.summary.read_text()) if a.summary.exists() else {}
+    doc["outcome"] = s
+    tmp = a.summary.with_suffix(".tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    tmp.replace(a.summary)
+
+
+if __name__ == "__main__":
+    main()
