@@ -59,12 +59,12 @@ def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
 
 
 def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str]) -> None:
-    for look in ("training_look", *CAMERA_LOOKS):
-        run_cell(bundle, out / f"{bundle.name}__{look}.json", cell_args(look), episodes)
-    for look in measure:
+    for look in measure:  # first: a bundle made again that is not the table's is not worth the rest
         profile = look if (ROOT / "randomizers" / "domains" / f"{look}.yaml").exists() else \
             str(ROOT / "randomizers" / "domains" / "camera_set" / f"{look}.yaml")
         run_cell(bundle, out / f"{bundle.name}__{look}__closed.json", ["--profile", profile], episodes)
+    for look in ("training_look", *CAMERA_LOOKS):
+        run_cell(bundle, out / f"{bundle.name}__{look}.json", cell_args(look), episodes)
 
 
 def _rate(path: Path) -> float:
