@@ -42,6 +42,9 @@ class EvalConfig:
     """TILT_X TILT_Y ALONG_M: mount the wrist camera as `s2r replay` read it from a depth log (camera_mount:
     tilt_rad, along_view_m), the rest of the world as --profile draws it (randomizers.profiles.with_mount): the
     closed loop a matched camera gives this policy"""
+    camera_across: Optional[tuple[float, float]] = None
+    """DX DY (m): with --camera-mount, the camera's move across its view as the replay read it from the log's grasps
+    (camera_mount.across_view_m); without it that move is drawn as --profile draws it"""
     torch_threads: int = 2
     """threads of the policy's inference in this process"""
     video: Optional[Path] = None
@@ -193,11 +196,13 @@ def run(cfg: EvalConfig) -> dict:
     env.profile = cfg.profile or env.profile
     env.reward_mode = cfg.reward_mode or env.reward_mode
     _check_profile(env, "--profile" if cfg.profile else f"{source}'s profile (pass --profile)")
+    if cfg.camera_across is not None and cfg.camera_mount is None:
+        raise UserError("--camera-across DX DY goes with --camera-mount TILT_X TILT_Y ALONG_M (the replay reads both)")
     if cfg.camera_mount is not None:
         from s2r.randomizers.profiles import with_mount
 
         tx, ty, along = cfg.camera_mount
-        env.profile = with_mount(env.profile, (tx, ty), along)
+        env.profile = with_mount(env.profile, (tx, ty), along, cfg.camera_across)
         _check_profile(env, "--camera-mount")
     if cfg.ray:
         from s2r.ray_eval import evaluate_on_ray
@@ -210,6 +215,8 @@ def run(cfg: EvalConfig) -> dict:
         out["image_shift"] = [int(x) for x in cfg.image_shift]
     if cfg.camera_mount is not None:
         out["camera_mount"] = [float(x) for x in cfg.camera_mount]
+        if cfg.camera_across is not None:
+            out["camera_across"] = [float(x) for x in cfg.camera_across]
     lo, hi = out["success_ci95"]
     write_json(cfg.out, out)
     print(f"success {sum(res['successes'])}/{cfg.episodes} = {res['success_rate']:.1%} "

@@ -611,22 +611,23 @@ def test_record_depth_logs_the_registered_depth_and_leaves_the_colour_frames_alo
     assert rep["depth"]["valid_fraction"] == 1.0 and 0.1 < rep["depth"]["median_m"] < 0.6
     mount = rep["camera_mount"]
     assert all(0.045 < w < 0.07 for w in mount["tilt_rad"]) and 0.008 < mount["along_view_m"] < 0.016, mount
+    assert all(0.007 < d < 0.018 for d in mount["across_view_m"]), mount  # 10-14 mm across too, from its grasp
     assert "turned +0.0" in (tmp_path / "o" / "report.md").read_text()
 
 
 def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_runs(tmp_path):
     """The matched camera's round trip: a profile from randomizers.profiles.with_mount (turned +0.04 / -0.025 rad
-    about the optical x / y axes, moved +9 mm along the view), recorded with depth, reads back as that mount in
-    `s2r replay`, whose report gives the `s2r eval --camera-mount` command that mounts the camera so, and that
-    command runs."""
+    about the optical x / y axes, moved +9 mm along the view and +12 / -8 mm across it), recorded with depth, reads
+    back as that mount in `s2r replay` (the move across from the dice of the grasps), whose report gives the
+    `s2r eval --camera-mount ... --camera-across ...` command that mounts the camera so, and that command runs."""
     import shlex
 
     from s2r.randomizers.profiles import with_mount
 
     profile = tmp_path / "mounted.json"
-    profile.write_text(json.dumps(with_mount("none", (0.04, -0.025), 0.009)))
+    profile.write_text(json.dumps(with_mount("none", (0.04, -0.025), 0.009, (0.012, -0.008))))
     log = tmp_path / "m.mcap"
-    r = run_cli("record", "--out", str(log), "--episodes", "1", "--seed", "5", "--log-size", "64",
+    r = run_cli("record", "--out", str(log), "--episodes", "2", "--seed", "5", "--log-size", "64",
                 "--profile", str(profile), "--depth")
     assert r.returncode == 0, r.stderr[-2000:]
     bundle = ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"
@@ -638,6 +639,7 @@ def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_ru
     topics = {t["topic"]: t for t in json.loads((tmp_path / "o" / "report.json").read_text())["files"][0]["topics"]}
     mount = topics[DEPTH_TOPIC]["camera_mount"]
     assert np.allclose(mount["tilt_rad"], [0.04, -0.025], atol=0.004) and abs(mount["along_view_m"] - 0.009) < 0.0015
+    assert np.allclose(mount["across_view_m"], [0.012, -0.008], atol=0.003) and mount["sightings"] >= 4, mount
     line = next(x for x in (tmp_path / "o" / "report.md").read_text().splitlines() if "--camera-mount" in x)
     cmd = shlex.split(line.split("`s2r ")[-1].rstrip("`"))
     out = tmp_path / "eval.json"
@@ -645,4 +647,5 @@ def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_ru
     assert r.returncode == 0, r.stderr[-2000:]
     rep = json.loads(out.read_text())
     assert np.allclose(rep["camera_mount"], [*mount["tilt_rad"], mount["along_view_m"]], atol=1e-4)
+    assert np.allclose(rep["camera_across"], mount["across_view_m"], atol=1e-4)
     assert rep["profile"]["camera"]["offset_rpy"]["per_axis"][2] == {"fixed": 0.0}  # the rest as the profile had it

@@ -227,11 +227,16 @@ def _virtual(v: dict | None) -> str:
 def _mount_line(t: dict, policy: str) -> str:
     m = t["camera_mount"]
     rx, ry = m["tilt_rad"]
+    across, flag = "", ""
+    if m.get("across_view_m"):
+        dx, dy = m["across_view_m"]
+        across = f", and {dx * 1000:+.1f} / {dy * 1000:+.1f} mm across it (the dice of {m['sightings']} sightings)"
+        flag = f" --camera-across {dx:.4f} {dy:.4f}"
     return (f"\n`{t['topic']}`: the camera's mount reads as turned {rx:+.3f} / {ry:+.3f} rad about its optical x / y "
-            f"axes and moved {m['along_view_m'] * 1000:+.1f} mm along its view from its calibration (the table "
-            f"plane in {m['frames']} depth frames). The closed loop of this policy with its camera so mounted in "
-            f"simulation: `s2r eval --policy {policy} --camera-mount {rx:.4f} {ry:.4f} {m['along_view_m']:.4f} "
-            "--out eval.json`")
+            f"axes and moved {m['along_view_m'] * 1000:+.1f} mm along its view{across} from its calibration (the "
+            f"table plane in {m['frames']} depth frames). The closed loop of this policy with its camera so mounted "
+            f"in simulation: `s2r eval --policy {policy} --camera-mount {rx:.4f} {ry:.4f} {m['along_view_m']:.4f}"
+            f"{flag} --out eval.json`")
 
 
 def _shift(r: dict | None) -> str:

@@ -7,7 +7,13 @@ camera's optical frame) lifts them off it linearly, so omega and t come from one
 table pixels (the dice and the fingers left out by a narrowing band about the plane). A plane shows only the two
 tilts (about the optical x and y axes) and the move along the view axis: a turn about its normal or a move along it
 leaves it where it was. On simulated logs this reads a camera's turn to about 0.005 rad and its move to 1-2 mm per
-six-frame episode (docs/decisions.md, 2026-12-24). numpy and s2r.contract only.
+six-frame episode (docs/decisions.md, 2026-12-24).
+
+The move across the view needs a point whose place on the table is known: the dice of a grasp. Where the gripper
+closed on it, the tcp stands over its centre, so every earlier frame of that episode (the dice still at rest) sees
+it where the tcp at the close is. Its pixels (lifted off the fitted plane, near where the plane's reading puts that
+place) give, per frame, two rows linear in the move across the view (``across_view``). The turn about the view
+would need points far from the image's centre: it stays unread. numpy and s2r.contract only.
 """
 
 from __future__ import annotations
@@ -24,6 +30,85 @@ STRIDE_PX = 2
 """every STRIDE_PX-th pixel of each depth frame is used (a 64x64 frame gives about 1,000 points)"""
 
 
+DICE_BAND_M = (0.006, 0.035)
+"""heights above the fitted plane that a resting dice's visible pixels lie in (the training dice: 16-25 mm)"""
+
+DICE_RADII_M = (0.04, 0.03, 0.02)
+"""the half-widths about the dice's place that its pixels are taken from, fit by fit: a distractor (45 mm or more
+from the dice in the training scenes) falls out as the reading of the move settles"""
+
+SIGHTING_MIN_TCP_Z_M = 0.03
+"""frames with the tcp lower than this are left out: the dice is then under the camera's view or between the pads"""
+
+CLOSED_FRACTION = 0.6
+"""a frame is the episode's close when its finger joints read below this share of their opening at its start"""
+
+
+def dice_sightings(times_ns: np.ndarray, states: np.ndarray, gap_ns: int) -> list[tuple[int, np.ndarray]]:
+    """(frame index, the dice's place xy in the base frame) for each frame that sees a resting dice of a grasp:
+    episodes split where the clock jumps by more than ``gap_ns``; in each, the first frame whose fingers read closed
+    (CLOSED_FRACTION) is the grasp, the tcp's xy in the frame before it (where the fingers began to close) the place,
+    and the earlier frames with the tcp above SIGHTING_MIN_TCP_Z_M see it. ``states`` [N, len(contract.STATE)] with
+    the frames' joint states. The place is the grasp's, not the dice's: a grasp off the dice's centre by the
+    pads' slop moves the reading by as much (about 4 mm per episode on the simulated logs, 2 mm on average)."""
+    t, st = np.asarray(times_ns, np.int64), np.asarray(states, np.float64)
+    fingers = [contract.STATE.index(f"qpos.{j}") for j in contract.GRIPPER_JOINTS]
+    xyz = contract.STATE.slice("tcp_pose")
+    starts = np.flatnonzero(np.r_[True, np.diff(t) > gap_ns])
+    out = []
+    for a, b in zip(starts, np.r_[starts[1:], len(t)]):
+        q = np.abs(st[a:b][:, fingers]).mean(1)
+        shut = np.flatnonzero(q < CLOSED_FRACTION * q[0])
+        if not len(shut) or q[0] <= 0 or shut[0] == 0:
+            continue
+        place = st[a + shut[0] - 1, xyz.start:xyz.start + 2]
+        out += [(a + k, place) for k in range(shut[0]) if st[a + k, xyz.start + 2] > SIGHTING_MIN_TCP_Z_M]
+    return out
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _points(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
+    v, u = np.mgrid[0:depth_m.shape[0], 0:depth_m.shape[1]]
+    z = np.asarray(depth_m, np.float64)
+    x = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1).reshape(-1, 3)
+    return x[np.isfinite(x[:, 2]) & (x[:, 2] > 0.02)]
+
+
+def across_view(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], plane: np.ndarray) -> dict:
+    """The camera's move across its view (optical x, y; m) from the dice's pixels in the ``sightings`` of
+    ``frames`` [(depth m, K, tcp [7]), ...], given the plane's reading ``plane`` (omega x, omega y, move along)."""
+    w, t = np.array([plane[0], plane[1], 0.0]), np.array([0.0, 0.0, plane[2]])
+    seen = []
+    for k, place in sightings:
+        depth, K, tcp = frames[k]
+        R, c = contract.camera_poses(np.asarray(tcp, np.float64)[None])
+        seen.append((R[0], c[0], _points(depth, K), np.asarray(place, np.float64)))
+    used = 0
+    for radius in DICE_RADII_M:
+        A, b = [], []
+        for R, c, x, place in seen:
+            xb = (x + np.cross(w, x) + t) @ R.T + c
+            near = (xb[:, 2] > DICE_BAND_M[0]) & (xb[:, 2] < DICE_BAND_M[1]) \
+                & (np.hypot(*(xb[:, :2] - place).T) < radius)
+            if near.sum() < 3:
+                continue
+            m = x[near].mean(0)
+            # the dice's centre, R (m + omega x m + t) + c, at its place: linear in (t_x, t_y) with omega known
+            A.append(R[:2, :2])
+            b.append(place - (R @ (m + np.cross(w, m) + np.array([0.0, 0.0, t[2]])) + c)[:2])
+        if not A:
+            return dict(across_view_m=None, sightings=len(seen),
+                        note="no dice pixels where the grasps put it: the move across the view is unread")
+        A, b = np.concatenate(A), np.concatenate(b)
+        t[:2] = np.linalg.lstsq(A, b, rcond=None)[0]
+        used = len(A) // 2
+    resid = float(np.sqrt(np.mean((A @ t[:2] - b) ** 2)))
+    return dict(across_view_m=[float(t[0]), float(t[1])], sightings=used, across_residual_m=resid)
+
+
 def plane_rows(depth_m: np.ndarray, K: np.ndarray, tcp: np.ndarray, stride: int = STRIDE_PX) -> tuple:
     """One frame's linear rows: (A [n, 6], b [n]) with A @ (omega, t) = b for its valid pixels on the z = 0 plane,
     ``depth_m`` [H, W] metres, ``K`` its 3x3 intrinsics, ``tcp`` [7] the tcp pose from its joint state."""
@@ -38,8 +123,9 @@ def plane_rows(depth_m: np.ndarray, K: np.ndarray, tcp: np.ndarray, stride: int 
     return np.concatenate([np.cross(x, up), np.tile(up, (len(x), 1))], 1), -(x @ up + c[2])
 
 
-def mount_error(frames: list[tuple]) -> dict:
-    """The camera's tilts and its move along the view axis from ``frames`` [(depth [H, W] m, K, tcp [7]), ...]."""
+def mount_error(frames: list[tuple], sightings: list[tuple[int, np.ndarray]] | None = None) -> dict:
+    """The camera's tilts and its move along the view axis from ``frames`` [(depth [H, W] m, K, tcp [7]), ...],
+    and its move across the view where ``sightings`` (dice_sightings: frame index, the dice's place) are given."""
     if not frames:
         return dict(tilt_rad=None, along_view_m=None, frames=0,
                     note="no depth frame with a joint state: the mount cannot be read")
@@ -54,8 +140,14 @@ def mount_error(frames: list[tuple]) -> dict:
                              "base's height")
         sol = np.linalg.lstsq(A[used], b[used], rcond=None)[0]
     resid = float(np.sqrt(np.mean((A[used] @ sol - b[used]) ** 2)))
-    return dict(tilt_rad=[float(sol[0]), float(sol[1])], along_view_m=float(sol[2]), frames=len(frames),
-                points=int(used.sum()), residual_m=resid,
-                note="the camera's turn about its optical x and y axes and its move along its view axis from the "
-                     "calibrated mount, read from the table plane in the depth (the table top at the base's "
-                     "height); a turn about the view axis or a move across it does not show in a plane")
+    out = dict(tilt_rad=[float(sol[0]), float(sol[1])], along_view_m=float(sol[2]), frames=len(frames),
+               points=int(used.sum()), residual_m=resid,
+               note="the camera's turn about its optical x and y axes and its move along its view axis from the "
+                    "calibrated mount, read from the table plane in the depth (the table top at the base's "
+                    "height); a turn about the view axis or a move across it does not show in a plane")
+    if not sightings:
+        return out | dict(across_view_m=None, across_note="no grasp with earlier frames of its dice (the fingers' "
+                                                          "joint states closing): the move across the view is unread")
+    across = across_view(frames, sightings, sol)
+    return out | across | dict(note=out["note"] + "; the move across the view (optical x, y) from the dice where "
+                                                  "the grasps closed on it")

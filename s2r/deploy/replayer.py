@@ -490,14 +490,20 @@ class Replayer:
         return out
 
     def _mount(self, acc: TopicAccumulators) -> dict:
-        """The camera's mount read from the depth frames that have a joint state (s2r.deploy.mount)."""
-        from .mount import mount_error
+        """The camera's mount read from the depth frames that have a joint state (s2r.deploy.mount); the dice of
+        each grasp the fingers' joint states show gives the move across the view."""
+        from s2r.gap.virtual_loop import EPISODE_GAP_NS
+
+        from .mount import dice_sightings, mount_error
 
         if not acc.mount:
             return mount_error([]) | dict(note="no CameraInfo for the depth stream: the mount cannot be read")
         states, lags = self.joints.states([t for t, _, _ in acc.mount], self.state.numpy())
+        keep = np.flatnonzero(np.asarray(lags) >= 0)
         i = contract.STATE.index("tcp_pose.x")
-        return mount_error([(d, K, states[k, i:i + 7]) for k, (_, d, K) in enumerate(acc.mount) if lags[k] >= 0])
+        frames = [(acc.mount[k][1], acc.mount[k][2], states[k, i:i + 7]) for k in keep]
+        times = np.array([acc.mount[k][0] for k in keep], np.int64)
+        return mount_error(frames, dice_sightings(times, states[keep], EPISODE_GAP_NS) if len(keep) else None)
 
     def _reaim(self, kept: tuple, frames: int) -> dict:
         """The frames kept (_kept), re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint
