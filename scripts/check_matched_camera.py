@@ -12,7 +12,9 @@ information at all). One cell at a time, each an `s2r eval` JSON skipped when it
     python scripts/check_matched_camera.py --bundles ... --out DIR --summary results/check_ad_2026-12-24.json
 
 ``--measure`` also runs those looks themselves closed loop (``B__LOOK__closed.json``): a bundle made again checks
-it is the table's bundle by them.
+it is the table's bundle by them, and a new bundle gets its measured successes (which the summary then prefers to
+the tables'). ``--across`` is check AE: the readings of ``results/mount_across_2026-12-24.json``, the move across
+the view included (`--camera-across`, from the dice of the logs' grasps), in cells ``B__LOOK__across.json``.
 """
 
 from __future__ import annotations
@@ -31,22 +33,28 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from check_camera_emulation import CAMERA_LOOKS, composite, measured  # noqa: E402
 
 MOUNT = ROOT / "results" / "mount_2026-12-24.json"
+MOUNT_ACROSS = ROOT / "results" / "mount_across_2026-12-24.json"
 SEED = 2000000
 """the transfer tables' episode seeds (s2r.config.SEEDS.test.start): the same episodes but for the camera"""
 
 
-def readings() -> dict:
-    """look -> its depth logs' mean mount reading (tilt x, tilt y, along the view)."""
-    return {Path(d["domain"]).stem: d["mean"] for d in json.loads(MOUNT.read_text())["domains"]
-            if Path(d["domain"]).stem in CAMERA_LOOKS}
+def readings(across: bool = False) -> dict:
+    """look -> its depth logs' mean mount reading (tilt x, tilt y, along the view[, across x, across y])."""
+    return {Path(d["domain"]).stem: d["mean"] for d in json.loads((MOUNT_ACROSS if across else MOUNT).read_text())[
+        "domains"] if Path(d["domain"]).stem in CAMERA_LOOKS}
 
 
-def cell_args(look: str) -> list[str]:
+def cell_args(look: str, across: bool = False) -> list[str]:
     """The `s2r eval` flags of one cell: a camera look's mount, or the training profile itself."""
     if look == "training_look":
         return []
-    tx, ty, along = readings()[look]
-    return ["--camera-mount", f"{tx:.4f}", f"{ty:.4f}", f"{along:.4f}"]
+    m = readings(across)[look]
+    flags = ["--camera-mount", f"{m[0]:.4f}", f"{m[1]:.4f}", f"{m[2]:.4f}"]
+    return flags + (["--camera-across", f"{m[3]:.4f}", f"{m[4]:.4f}"] if across else [])
+
+
+def _cell(out: Path, bundle: str, look: str, across: bool) -> Path:
+    return out / f"{bundle}__{look}{'__across' if across and look != 'training_look' else ''}.json"
 
 
 def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
@@ -58,28 +66,31 @@ def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
     subprocess.run(cmd, check=True)
 
 
-def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str]) -> None:
+def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str], across: bool = False) -> None:
     for look in measure:  # first: a bundle made again that is not the table's is not worth the rest
         profile = look if (ROOT / "randomizers" / "domains" / f"{look}.yaml").exists() else \
             str(ROOT / "randomizers" / "domains" / "camera_set" / f"{look}.yaml")
         run_cell(bundle, out / f"{bundle.name}__{look}__closed.json", ["--profile", profile], episodes)
     for look in ("training_look", *CAMERA_LOOKS):
-        run_cell(bundle, out / f"{bundle.name}__{look}.json", cell_args(look), episodes)
+        run_cell(bundle, _cell(out, bundle.name, look, across), cell_args(look, across), episodes)
 
 
 def _rate(path: Path) -> float:
     return json.loads(path.read_text())["success_rate"]
 
 
-def per_bundle(b: Path, out: Path, meas: dict) -> tuple[list, dict]:
+def per_bundle(b: Path, out: Path, meas: dict, across: bool = False) -> tuple[list, dict]:
     from scipy.stats import spearmanr
 
-    emu = {look: _rate(out / f"{b.name}__{look}.json") for look in CAMERA_LOOKS
-           if (out / f"{b.name}__{look}.json").exists()}
+    emu = {look: _rate(_cell(out, b.name, look, across)) for look in CAMERA_LOOKS
+           if _cell(out, b.name, look, across).exists()}
     base = _rate(out / f"{b.name}__training_look.json") if (out / f"{b.name}__training_look.json").exists() else None
+    here = {c: _rate(out / f"{b.name}__{c}__closed.json") for c in CAMERA_LOOKS
+            if (out / f"{b.name}__{c}__closed.json").exists()}
+    meas = {**meas, **{(b.name, c): v for c, v in here.items()}} if len(here) == len(CAMERA_LOOKS) else meas
     looks = [c for c in CAMERA_LOOKS if c in emu and (b.name, c) in meas]
-    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)], mount=readings()[c])
-            for c in looks]
+    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)], mount=readings(across)[c],
+                 measured_here=c in here and len(here) == len(CAMERA_LOOKS)) for c in looks]
     e, m = np.array([emu[c] for c in looks]), np.array([meas[(b.name, c)] for c in looks])
     repro = {p.name.split("__")[1]: dict(here=_rate(p), table=meas.get((b.name, p.name.split("__")[1])))
              for p in sorted(out.glob(f"{b.name}__*__closed.json"))}
@@ -92,13 +103,15 @@ def per_bundle(b: Path, out: Path, meas: dict) -> tuple[list, dict]:
         composite=composite(b.name, emu, meas), reproduced=repro or None)
 
 
-def summary(bundles: list[Path], out: Path) -> dict:
+def summary(bundles: list[Path], out: Path, across: bool = False) -> dict:
     meas, rows, per = measured(), [], {}
     for b in bundles:
-        r, per[b.name] = per_bundle(b, out, meas)
+        r, per[b.name] = per_bundle(b, out, meas, across)
         rows += r
     err = np.array([r["emulated"] - r["measured"] for r in rows])
-    return dict(pairs=len(rows), within_10=int(np.sum(np.abs(err) <= 0.10 + 1e-9)),
+    pearson = float(np.corrcoef([r["emulated"] for r in rows], [r["measured"] for r in rows])[0, 1]) \
+        if len(rows) > 2 else None
+    return dict(pairs=len(rows), within_10=int(np.sum(np.abs(err) <= 0.10 + 1e-9)), pearson=pearson,
                 mean_error=float(err.mean()) if len(err) else None,
                 mean_abs_error=float(np.abs(err).mean()) if len(err) else None, per_policy=per, rows=rows)
 
@@ -109,14 +122,15 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--measure", nargs="*", default=[], help="looks to run closed loop too (a bundle made again)")
+    ap.add_argument("--across", action="store_true", help="check AE: the move across the view too")
     ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     if a.summary is None:
         for b in a.bundles:
-            run_bundle(b, a.out, a.episodes, a.measure)
+            run_bundle(b, a.out, a.episodes, a.measure, a.across)
         return
-    s = summary(a.bundles, a.out)
+    s = summary(a.bundles, a.out, a.across)
     print(json.dumps({k: v for k, v in s.items() if k != "rows"}, indent=1))
     doc = json.loads(a.summary.read_text()) if a.summary.exists() else {}
     doc["outcome"] = s
