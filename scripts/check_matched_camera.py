@@ -15,6 +15,10 @@ information at all). One cell at a time, each an `s2r eval` JSON skipped when it
 it is the table's bundle by them, and a new bundle gets its measured successes (which the summary then prefers to
 the tables'). ``--across`` is check AE: the readings of ``results/mount_across_2026-12-24.json``, the move across
 the view included (`--camera-across`, from the dice of the logs' grasps), in cells ``B__LOOK__across.json``.
+``--oracle 5`` / ``--oracle 6`` (post hoc, a diagnosis, not a method) mount the camera at the look file's own
+centres instead of the readings, the turn about the view drawn as training draws it (5) or at its centre too (6),
+in cells ``B__LOOK__oracle5.json`` / ``__oracle6.json``: how much of a miss is the reading, the unread turn, or a
+look being a range of mounts where the emulation is one.
 """
 
 from __future__ import annotations
@@ -53,8 +57,31 @@ def cell_args(look: str, across: bool = False) -> list[str]:
     return flags + (["--camera-across", f"{m[3]:.4f}", f"{m[4]:.4f}"] if across else [])
 
 
-def _cell(out: Path, bundle: str, look: str, across: bool) -> Path:
-    return out / f"{bundle}__{look}{'__across' if across and look != 'training_look' else ''}.json"
+def _cell(out: Path, bundle: str, look: str, across: bool | str) -> Path:
+    tag = across if isinstance(across, str) else "across" if across else ""
+    return out / f"{bundle}__{look}{'__' + tag if tag and look != 'training_look' else ''}.json"
+
+
+def look_file(look: str) -> Path:
+    own = ROOT / "randomizers" / "domains" / f"{look}.yaml"
+    return own if own.exists() else ROOT / "randomizers" / "domains" / "camera_set" / f"{look}.yaml"
+
+
+def oracle_profile(look: str, dof: int, out: Path) -> Path:
+    """A profile file: ``full`` with the camera fixed at ``look``'s centres (5: the turn about the view as training
+    draws it; 6: at its centre too)."""
+    from s2r.randomizers.profiles import resolve
+
+    cam = resolve(str(look_file(look)))[1]["camera"]
+    mid = {k: [(lo + hi) / 2 for lo, hi in [cam[k]] * 3] for k in ("offset_xyz", "offset_rpy")}
+    roll = {"fixed": mid["offset_rpy"][2]} if dof == 6 else [-0.05, 0.05]
+    prof = dict(name=f"{look} at its centres ({dof})", base="full", camera=dict(
+        offset_xyz={"per_axis": [{"fixed": v} for v in mid["offset_xyz"]]},
+        offset_rpy={"per_axis": [{"fixed": mid["offset_rpy"][0]}, {"fixed": mid["offset_rpy"][1]}, roll]}))
+    path = out / "oracle" / f"{look}_{dof}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(prof))
+    return path
 
 
 def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
@@ -66,11 +93,15 @@ def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
     subprocess.run(cmd, check=True)
 
 
-def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str], across: bool = False) -> None:
+def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str], across: bool = False,
+               oracle: int = 0) -> None:
     for look in measure:  # first: a bundle made again that is not the table's is not worth the rest
-        profile = look if (ROOT / "randomizers" / "domains" / f"{look}.yaml").exists() else \
-            str(ROOT / "randomizers" / "domains" / "camera_set" / f"{look}.yaml")
-        run_cell(bundle, out / f"{bundle.name}__{look}__closed.json", ["--profile", profile], episodes)
+        run_cell(bundle, out / f"{bundle.name}__{look}__closed.json", ["--profile", str(look_file(look))], episodes)
+    if oracle:
+        for look in CAMERA_LOOKS:
+            run_cell(bundle, _cell(out, bundle.name, look, f"oracle{oracle}"),
+                     ["--profile", str(oracle_profile(look, oracle, out))], episodes)
+        return
     for look in ("training_look", *CAMERA_LOOKS):
         run_cell(bundle, _cell(out, bundle.name, look, across), cell_args(look, across), episodes)
 
@@ -89,7 +120,8 @@ def per_bundle(b: Path, out: Path, meas: dict, across: bool = False) -> tuple[li
             if (out / f"{b.name}__{c}__closed.json").exists()}
     meas = {**meas, **{(b.name, c): v for c, v in here.items()}} if len(here) == len(CAMERA_LOOKS) else meas
     looks = [c for c in CAMERA_LOOKS if c in emu and (b.name, c) in meas]
-    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)], mount=readings(across)[c],
+    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)],
+                 mount=readings(across is True)[c] if not isinstance(across, str) else across,
                  measured_here=c in here and len(here) == len(CAMERA_LOOKS)) for c in looks]
     e, m = np.array([emu[c] for c in looks]), np.array([meas[(b.name, c)] for c in looks])
     repro = {p.name.split("__")[1]: dict(here=_rate(p), table=meas.get((b.name, p.name.split("__")[1])))
@@ -123,14 +155,16 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--measure", nargs="*", default=[], help="looks to run closed loop too (a bundle made again)")
     ap.add_argument("--across", action="store_true", help="check AE: the move across the view too")
+    ap.add_argument("--oracle", type=int, choices=(5, 6), default=0,
+                    help="post hoc: the camera at the look file's centres (5: roll drawn; 6: roll at its centre)")
     ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     if a.summary is None:
         for b in a.bundles:
-            run_bundle(b, a.out, a.episodes, a.measure, a.across)
+            run_bundle(b, a.out, a.episodes, a.measure, a.across, a.oracle)
         return
-    s = summary(a.bundles, a.out, a.across)
+    s = summary(a.bundles, a.out, f"oracle{a.oracle}" if a.oracle else a.across)
     print(json.dumps({k: v for k, v in s.items() if k != "rows"}, indent=1))
     doc = json.loads(a.summary.read_text()) if a.summary.exists() else {}
     doc["outcome"] = s
