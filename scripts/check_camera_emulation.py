@@ -182,13 +182,17 @@ def main() -> None:
         for b in a.bundles:
             run_bundle(b, a.out, a.episodes)
         return
-    s = summary(a.bundles, a.out)
-    print(json.dumps({k: v for k, v in s.items() if k != "rows"}, indent=1))
-    doc = json.loads(a.summary.read_text()) if a.summary.exists() else {}
-    doc["outcome"] = s
-    tmp = a.summary.with_suffix(".tmp")
+    write_outcome(a.summary, summary(a.bundles, a.out))
+
+
+def write_outcome(path: Path, outcome: dict) -> None:
+    """Print a check's outcome (its rows left out) and merge it into ``path``'s 'outcome', atomically."""
+    print(json.dumps({k: v for k, v in outcome.items() if k != "rows"}, indent=1))
+    doc = json.loads(path.read_text()) if path.exists() else {}
+    doc["outcome"] = outcome
+    tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    tmp.replace(a.summary)
+    tmp.replace(path)
 
 
 if __name__ == "__main__":

@@ -34,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from check_camera_emulation import CAMERA_LOOKS, composite, measured  # noqa: E402
+from check_camera_emulation import CAMERA_LOOKS, composite, measured, write_outcome  # noqa: E402
 
 MOUNT = ROOT / "results" / "mount_2026-12-24.json"
 MOUNT_ACROSS = ROOT / "results" / "mount_across_2026-12-24.json"
@@ -164,13 +164,7 @@ def main() -> None:
         for b in a.bundles:
             run_bundle(b, a.out, a.episodes, a.measure, a.across, a.oracle)
         return
-    s = summary(a.bundles, a.out, f"oracle{a.oracle}" if a.oracle else a.across)
-    print(json.dumps({k: v for k, v in s.items() if k != "rows"}, indent=1))
-    doc = json.loads(a.summary.read_text()) if a.summary.exists() else {}
-    doc["outcome"] = s
-    tmp = a.summary.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    tmp.replace(a.summary)
+    write_outcome(a.summary, summary(a.bundles, a.out, f"oracle{a.oracle}" if a.oracle else a.across))
 
 
 if __name__ == "__main__":
