@@ -46,6 +46,10 @@ def test_no_frames_or_no_table_in_view_is_said():
     far = np.full((64, 64), 3.0)  # nothing near the base's z = 0
     r = mount_error([(far, K, np.array([0.42, 0.03, 0.06, 0.0, 1.0, 0.0, 0.0]))])
     assert r["tilt_rad"] is None and "too few pixels" in r["note"]
+    tcp = np.array([0.42, 0.03, 0.1, 0.0, 1.0, 0.0, 0.0])
+    bare = mount_error([(table_depth(tcp, (1e-9, 0, 0), (0, 0, 0), K, dice=False), K, tcp)], [(0, np.array([0.44, 0.0]))])
+    assert bare["tilt_rad"] is not None and bare["across_view_m"] is None  # a grasp, but no dice in view
+    assert "unread" in bare["across_note"] and "across the view (optical" not in bare["note"]
 
 
 def scene_depth(tcp, omega, t, K, dice_xy, distractor_xy=None, size=64, edge=0.02) -> np.ndarray:

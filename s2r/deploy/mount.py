@@ -11,7 +11,7 @@ six-frame episode (docs/decisions.md, 2026-12-24).
 
 The move across the view needs a point whose place on the table is known: the dice of a grasp. Where the gripper
 closed on it, the tcp stands over its centre, so every earlier frame of that episode (the dice still at rest) sees
-it where the tcp at the close is. Its pixels (lifted off the fitted plane, near where the plane's reading puts that
+it where the tcp was as the fingers began to close (``dice_sightings``). Its pixels (lifted off the fitted plane, near where the plane's reading puts that
 place) give, per frame, two rows linear in the move across the view (``across_view``). The turn about the view
 would need points far from the image's centre: it stays unread. numpy and s2r.contract only.
 """
@@ -66,10 +66,6 @@ def dice_sightings(times_ns: np.ndarray, states: np.ndarray, gap_ns: int) -> lis
     return out
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def _points(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
     v, u = np.mgrid[0:depth_m.shape[0], 0:depth_m.shape[1]]
     z = np.asarray(depth_m, np.float64)
@@ -101,7 +97,7 @@ def across_view(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], pl
             b.append(place - (R @ (m + np.cross(w, m) + np.array([0.0, 0.0, t[2]])) + c)[:2])
         if not A:
             return dict(across_view_m=None, sightings=len(seen),
-                        note="no dice pixels where the grasps put it: the move across the view is unread")
+                        across_note="no dice pixels where the grasps put it: the move across the view is unread")
         A, b = np.concatenate(A), np.concatenate(b)
         t[:2] = np.linalg.lstsq(A, b, rcond=None)[0]
         used = len(A) // 2
@@ -149,5 +145,7 @@ def mount_error(frames: list[tuple], sightings: list[tuple[int, np.ndarray]] | N
         return out | dict(across_view_m=None, across_note="no grasp with earlier frames of its dice (the fingers' "
                                                           "joint states closing): the move across the view is unread")
     across = across_view(frames, sightings, sol)
+    if across["across_view_m"] is None:
+        return out | across
     return out | across | dict(note=out["note"] + "; the move across the view (optical x, y) from the dice where "
                                                   "the grasps closed on it")
