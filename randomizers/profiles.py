@@ -167,12 +167,15 @@ NOMINAL_CAMERA = dict(offset_xyz={"fixed": 0.0}, offset_rpy={"fixed": 0.0}, fov_
 
 
 def with_mount(profile: str | dict, tilt_rad: tuple[float, float], along_view_m: float,
-               across_view_m: tuple[float, float] | None = None) -> dict:
+               across_view_m: tuple[float, float] | None = None, se: tuple | None = None) -> dict:
     """``profile`` with its wrist camera mounted as a depth log reads it (s2r.deploy.mount): the turn about the optical
-    x and y axes and the move along the view fixed at the reading, and the move across the view where it was read
+    x and y axes and the move along the view at the reading, and the move across the view where it was read
     (``across_view_m``, from the dice of the log's grasps); what stays unread (the turn about the view axis, the move
     across it without a reading) and the sensor model drawn as ``profile`` draws them (at the calibration where its
-    camera axis is off). The same seeds give the same episodes as ``profile`` but for those numbers."""
+    camera axis is off). With ``se`` (the reading's standard errors, tilt x, tilt y, along[, across x, across y]) each
+    read number is drawn per episode uniformly within +-sqrt(3) se of it (a uniform of that standard deviation), so the
+    success is the mean over what the mount may be; without it, fixed. The same seeds give the same episodes as
+    ``profile`` but for those numbers."""
     name, out, render = resolve(profile)
     cam = dict(out["camera"]) if isinstance(out["camera"], dict) else dict(NOMINAL_CAMERA)
     ranges = AXES["camera"](cam).ranges
@@ -181,13 +184,17 @@ def with_mount(profile: str | dict, tilt_rad: tuple[float, float], along_view_m:
         r = ranges[key]
         return [p.to_spec() for p in r.parts] if r.dist == "per_axis" else [r.to_spec()] * 3
 
+    def read(value: float, k: int):
+        half = 3 ** 0.5 * float(se[k]) if se is not None and len(se) > k and se[k] else 0.0
+        return [float(value) - half, float(value) + half] if half > 0 else {"fixed": float(value)}
+
     xyz, rpy = parts("offset_xyz"), parts("offset_rpy")
     if across_view_m is not None:
-        xyz[:2] = [{"fixed": float(across_view_m[0])}, {"fixed": float(across_view_m[1])}]
-    cam["offset_rpy"] = {"per_axis": [{"fixed": float(tilt_rad[0])}, {"fixed": float(tilt_rad[1])}, rpy[2]]}
-    cam["offset_xyz"] = {"per_axis": [xyz[0], xyz[1], {"fixed": float(along_view_m)}]}
+        xyz[:2] = [read(across_view_m[0], 3), read(across_view_m[1], 4)]
+    cam["offset_rpy"] = {"per_axis": [read(tilt_rad[0], 0), read(tilt_rad[1], 1), rpy[2]]}
+    cam["offset_xyz"] = {"per_axis": [xyz[0], xyz[1], read(along_view_m, 2)]}
     across = "" if across_view_m is None else \
         f", across {across_view_m[0] * 1000:+.1f} / {across_view_m[1] * 1000:+.1f} mm"
     return dict(out, camera=cam, render=render,
                 name=f"{name}, camera mount {tilt_rad[0]:+.3f} / {tilt_rad[1]:+.3f} rad, {along_view_m * 1000:+.1f} mm"
-                     f"{across}")
+                     f"{across}{' (drawn within its standard errors)' if se is not None else ''}")

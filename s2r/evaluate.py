@@ -45,6 +45,10 @@ class EvalConfig:
     camera_across: Optional[tuple[float, float]] = None
     """DX DY (m): with --camera-mount, the camera's move across its view as the replay read it from the log's grasps
     (camera_mount.across_view_m); without it that move is drawn as --profile draws it"""
+    camera_mount_se: Optional[tuple[float, ...]] = None
+    """SE_TILT_X SE_TILT_Y SE_ALONG [SE_DX SE_DY]: the reading's standard errors (camera_mount.uncertainty.se): each
+    read number drawn per episode within +-sqrt(3) SE of it, the success then the mean over what the mount may be
+    (a reading near a steep edge of the policy's tolerance predicts badly as one point); without it, fixed"""
     torch_threads: int = 2
     """threads of the policy's inference in this process"""
     video: Optional[Path] = None
@@ -196,13 +200,17 @@ def run(cfg: EvalConfig) -> dict:
     env.profile = cfg.profile or env.profile
     env.reward_mode = cfg.reward_mode or env.reward_mode
     _check_profile(env, "--profile" if cfg.profile else f"{source}'s profile (pass --profile)")
-    if cfg.camera_across is not None and cfg.camera_mount is None:
-        raise UserError("--camera-across DX DY goes with --camera-mount TILT_X TILT_Y ALONG_M (the replay reads both)")
+    if (cfg.camera_across is not None or cfg.camera_mount_se is not None) and cfg.camera_mount is None:
+        raise UserError("--camera-across and --camera-mount-se go with --camera-mount TILT_X TILT_Y ALONG_M (the "
+                        "replay reads them all)")
+    if cfg.camera_mount_se is not None and len(cfg.camera_mount_se) not in (3, 5):
+        raise UserError(f"--camera-mount-se: 3 numbers (tilt x, tilt y, along) or 5 (and across x, y), got "
+                        f"{len(cfg.camera_mount_se)}")
     if cfg.camera_mount is not None:
         from s2r.randomizers.profiles import with_mount
 
         tx, ty, along = cfg.camera_mount
-        env.profile = with_mount(env.profile, (tx, ty), along, cfg.camera_across)
+        env.profile = with_mount(env.profile, (tx, ty), along, cfg.camera_across, cfg.camera_mount_se)
         _check_profile(env, "--camera-mount")
     if cfg.ray:
         from s2r.ray_eval import evaluate_on_ray
@@ -217,6 +225,8 @@ def run(cfg: EvalConfig) -> dict:
         out["camera_mount"] = [float(x) for x in cfg.camera_mount]
         if cfg.camera_across is not None:
             out["camera_across"] = [float(x) for x in cfg.camera_across]
+        if cfg.camera_mount_se is not None:
+            out["camera_mount_se"] = [float(x) for x in cfg.camera_mount_se]
     lo, hi = out["success_ci95"]
     write_json(cfg.out, out)
     print(f"success {sum(res['successes'])}/{cfg.episodes} = {res['success_rate']:.1%} "

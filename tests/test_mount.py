@@ -95,3 +95,7 @@ def test_the_move_across_the_view_is_read_from_the_dice_where_the_grasp_closed(o
     assert r["across_view_m"] == pytest.approx(t[:2], abs=2e-3), r
     assert r["tilt_rad"] == pytest.approx(omega[:2], abs=2e-3) and r["along_view_m"] == pytest.approx(t[2], abs=1e-3)
     assert mount_error(frames)["across_view_m"] is None  # no grasp given: said, not guessed
+    from s2r.deploy.mount import spread
+
+    u = spread(frames, sightings, np.array(times), 2_000_000_000)  # each episode read alone
+    assert u["episodes_read"] == 3 and all(v is not None and v < 0.003 for v in u["se"]), u

@@ -87,6 +87,12 @@ def test_with_mount_fixes_what_a_table_plane_shows_and_keeps_what_it_does_not():
     p = off.get("camera").sample(np.random.default_rng(0))
     assert p["offset_rpy"] == [0.03, -0.01, 0.0] and p["offset_xyz"] == [0.0, 0.0, 0.015]
     assert (p["exposure"], p["gamma"], p["noise_std"], p["jpeg_quality"]) == (1.0, 1.0, 0.0, 0)
+    drawn = load_profile(with_mount("full", (0.03, -0.01), 0.015, (0.004, 0.0), se=(0.001, 0.002, 0.0, 0.0005, 0.001)))
+    rpy, xyz = drawn.get("camera").ranges["offset_rpy"], drawn.get("camera").ranges["offset_xyz"]
+    h = 3 ** 0.5  # a uniform of standard deviation se is +-sqrt(3) se wide
+    assert rpy.parts[0].bounds == pytest.approx((0.03 - h * 0.001, 0.03 + h * 0.001)) and rpy.parts[2].bounds == (-0.05, 0.05)
+    assert xyz.parts[2].to_spec() == {"fixed": 0.015}  # an se of 0: the reading itself
+    assert xyz.parts[0].bounds == pytest.approx((0.004 - h * 0.0005, 0.004 + h * 0.0005))
 
 
 def test_profile_files_are_validated(tmp_path):
@@ -435,7 +441,7 @@ def test_shipped_domains_load_and_each_leaves_the_training_ranges():
     assert resolve("ray_traced")[2] == {"shader": "rt-fast"}
 
 
-@pytest.mark.parametrize("folder,count", [("second_set", 6), ("camera_set", 6)])
+@pytest.mark.parametrize("folder,count", [("second_set", 6), ("camera_set", 6), ("fixed_mounts", 4)])
 def test_the_further_sets_of_domains_load_by_path_and_stay_out_of_the_default_set(folder, count):
     """Table U's looks (second_set) and check AA's camera miscalibrations (camera_set; docs/domains.md) load as
     files, each leaves `full`, and none joins domain_names(): every command's default stays the shipped twelve that

@@ -640,6 +640,7 @@ def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_ru
     mount = topics[DEPTH_TOPIC]["camera_mount"]
     assert np.allclose(mount["tilt_rad"], [0.04, -0.025], atol=0.004) and abs(mount["along_view_m"] - 0.009) < 0.0015
     assert np.allclose(mount["across_view_m"], [0.012, -0.008], atol=0.003) and mount["sightings"] >= 4, mount
+    assert mount["uncertainty"]["episodes_read"] == 2 and None not in mount["uncertainty"]["se"]
     line = next(x for x in (tmp_path / "o" / "report.md").read_text().splitlines() if "--camera-mount" in x)
     cmd = shlex.split(line.split("`s2r ")[-1].rstrip("`"))
     out = tmp_path / "eval.json"
@@ -648,4 +649,5 @@ def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_ru
     rep = json.loads(out.read_text())
     assert np.allclose(rep["camera_mount"], [*mount["tilt_rad"], mount["along_view_m"]], atol=1e-4)
     assert np.allclose(rep["camera_across"], mount["across_view_m"], atol=1e-4)
+    assert np.allclose(rep["camera_mount_se"], mount["uncertainty"]["se"], atol=1e-4)  # drawn within its errors
     assert rep["profile"]["camera"]["offset_rpy"]["per_axis"][2] == {"fixed": 0.0}  # the rest as the profile had it

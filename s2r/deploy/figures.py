@@ -232,11 +232,24 @@ def _mount_line(t: dict, policy: str) -> str:
         dx, dy = m["across_view_m"]
         across = f", and {dx * 1000:+.1f} / {dy * 1000:+.1f} mm across it (the dice of {m['sightings']} sightings)"
         flag = f" --camera-across {dx:.4f} {dy:.4f}"
+    se = (m.get("uncertainty") or {}).get("se") or []
+    if len(se) == 5 and None not in se[:3]:
+        # the across errors go with the across reading only
+        flag += " --camera-mount-se " + " ".join(f"{v:.4f}" for v in (se if across and None not in se else se[:3]))
     return (f"\n`{t['topic']}`: the camera's mount reads as turned {rx:+.3f} / {ry:+.3f} rad about its optical x / y "
             f"axes and moved {m['along_view_m'] * 1000:+.1f} mm along its view{across} from its calibration (the "
-            f"table plane in {m['frames']} depth frames). The closed loop of this policy with its camera so mounted "
-            f"in simulation: `s2r eval --policy {policy} --camera-mount {rx:.4f} {ry:.4f} {m['along_view_m']:.4f}"
-            f"{flag} --out eval.json`")
+            f"table plane in {m['frames']} depth frames{_se_text(m)}). The closed loop of this policy with its camera "
+            f"so mounted in simulation: `s2r eval --policy {policy} --camera-mount {rx:.4f} {ry:.4f} "
+            f"{m['along_view_m']:.4f}{flag} --out eval.json`")
+
+
+def _se_text(m: dict) -> str:
+    u = m.get("uncertainty") or {}
+    se = u.get("se") or []
+    if len(se) < 3 or None in se[:3]:
+        return ""
+    text = f"; over {u['episodes_read']} episodes, standard errors {se[0]:.3f} / {se[1]:.3f} rad, {se[2] * 1000:.1f} mm"
+    return text + (f", {se[3] * 1000:.1f} / {se[4] * 1000:.1f} mm across" if None not in se else "")
 
 
 def _shift(r: dict | None) -> str:

@@ -105,6 +105,25 @@ def across_view(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], pl
     return dict(across_view_m=[float(t[0]), float(t[1])], sightings=used, across_residual_m=resid)
 
 
+def spread(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], times_ns: np.ndarray, gap_ns: int) -> dict:
+    """How sure the log's reading is: each episode (frames split where the clock jumps by more than ``gap_ns``) read
+    alone, and the readings' standard deviation and standard error (sd / sqrt(episodes)) per number, in the order
+    tilt x, tilt y, along the view, across x, across y (None where fewer than two episodes read it)."""
+    t = np.asarray(times_ns, np.int64)
+    starts = np.flatnonzero(np.r_[True, np.diff(t) > gap_ns])
+    rows = []
+    for a, b in zip(starts, np.r_[starts[1:], len(t)]):
+        r = mount_error(frames[a:b], [(k - a, p) for k, p in sightings if a <= k < b])
+        if r["tilt_rad"] is not None:
+            rows.append(r["tilt_rad"] + [r["along_view_m"]] + (r.get("across_view_m") or [np.nan, np.nan]))
+    x = np.array(rows, np.float64).reshape(-1, 5)
+    n = np.isfinite(x).sum(0)
+    sd = [float(np.nanstd(x[:, j], ddof=1)) if n[j] > 1 else None for j in range(5)]
+    return dict(episodes_read=int(len(x)), sd=sd,
+                se=[None if v is None else float(v / np.sqrt(n[j])) for j, v in enumerate(sd)],
+                order=["tilt_x_rad", "tilt_y_rad", "along_view_m", "across_x_m", "across_y_m"])
+
+
 def plane_rows(depth_m: np.ndarray, K: np.ndarray, tcp: np.ndarray, stride: int = STRIDE_PX) -> tuple:
     """One frame's linear rows: (A [n, 6], b [n]) with A @ (omega, t) = b for its valid pixels on the z = 0 plane,
     ``depth_m`` [H, W] metres, ``K`` its 3x3 intrinsics, ``tcp`` [7] the tcp pose from its joint state."""

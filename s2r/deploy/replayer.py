@@ -494,7 +494,7 @@ class Replayer:
         each grasp the fingers' joint states show gives the move across the view."""
         from s2r.gap.virtual_loop import EPISODE_GAP_NS
 
-        from .mount import dice_sightings, mount_error
+        from .mount import dice_sightings, mount_error, spread
 
         if not acc.mount:
             return mount_error([]) | dict(note="no CameraInfo for the depth stream: the mount cannot be read")
@@ -503,7 +503,11 @@ class Replayer:
         i = contract.STATE.index("tcp_pose.x")
         frames = [(acc.mount[k][1], acc.mount[k][2], states[k, i:i + 7]) for k in keep]
         times = np.array([acc.mount[k][0] for k in keep], np.int64)
-        return mount_error(frames, dice_sightings(times, states[keep], EPISODE_GAP_NS) if len(keep) else None)
+        seen = dice_sightings(times, states[keep], EPISODE_GAP_NS) if len(keep) else None
+        out = mount_error(frames, seen)
+        if out["tilt_rad"] is not None:
+            out["uncertainty"] = spread(frames, seen or [], times, EPISODE_GAP_NS)
+        return out
 
     def _reaim(self, kept: tuple, frames: int) -> dict:
         """The frames kept (_kept), re-aimed (s2r.gap.reaim), each at the state it was given; frames without a joint
