@@ -1,0 +1,86 @@
+"""Check AF: on cameras each at one mount, does the matched camera predict the closed loop, as a point and as drawn
+within the reading's standard errors?
+
+For each single-mount look of ``randomizers/domains/fixed_mounts`` (read by `scripts/check_mount.py` from 10 expert
+episodes with depth: ``results/mount_fixed_2026-12-24.json``) and each bundle, three cells of 100 episodes on the
+tables' seeds: the look itself closed loop, the bundle under its training profile with the camera at the mean
+reading (`s2r eval --camera-mount ... --camera-across ...`), and the same with each read number drawn within
++-sqrt(3) standard errors of it (`--camera-mount-se`, the errors from the episodes' spread as `s2r replay` computes
+them). Each cell is an `s2r eval` JSON, skipped when it exists: a killed run resumes.
+
+    python scripts/check_fixed_mounts.py --bundles B1 B2 ... --out DIR [--episodes 100]
+    python scripts/check_fixed_mounts.py --bundles ... --out DIR --summary results/check_af_2026-12-24.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from check_camera_emulation import write_outcome  # noqa: E402
+from check_matched_camera import _rate, run_cell  # noqa: E402
+
+LOOKS = ROOT / "randomizers" / "domains" / "fixed_mounts"
+READINGS = ROOT / "results" / "mount_fixed_2026-12-24.json"
+KINDS = ("closed", "point", "drawn")
+
+
+def readings() -> dict:
+    """look -> (mean reading [5], standard errors [5]) of its depth log's episodes."""
+    out = {}
+    for d in json.loads(READINGS.read_text())["domains"]:
+        n = d["across_read"]
+        out[Path(d["domain"]).stem] = (d["mean"], [s / np.sqrt(n) for s in d["sd"]])
+    return out
+
+
+def flags(look: str, kind: str) -> list[str]:
+    if kind == "closed":
+        return ["--profile", str(LOOKS / f"{look}.yaml")]
+    m, se = readings()[look]
+    out = ["--camera-mount", *(f"{v:.4f}" for v in m[:3]), "--camera-across", *(f"{v:.4f}" for v in m[3:])]
+    return out + (["--camera-mount-se", *(f"{v:.5f}" for v in se)] if kind == "drawn" else [])
+
+
+def summary(bundles: list[Path], out: Path) -> dict:
+    rows = []
+    for b in bundles:
+        for look in sorted(readings()):
+            cells = {k: out / f"{b.name}__{look}__{k}.json" for k in KINDS}
+            if all(p.exists() for p in cells.values()):
+                rows.append(dict(policy=b.name, look=look, **{k: _rate(p) for k, p in cells.items()}))
+    res = dict(pairs=len(rows), rows=rows)
+    for kind in ("point", "drawn"):
+        e = np.array([r[kind] - r["closed"] for r in rows])
+        res[kind] = dict(within_10=int(np.sum(np.abs(e) <= 0.10 + 1e-9)), mean_error=float(e.mean()),
+                         mean_abs_error=float(np.abs(e).mean()),
+                         pearson=float(np.corrcoef([r[kind] for r in rows], [r["closed"] for r in rows])[0, 1]))
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bundles", nargs="+", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    if a.summary is not None:
+        write_outcome(a.summary, summary(a.bundles, a.out))
+        return
+    for b in a.bundles:
+        for look in sorted(readings()):
+            for kind in KINDS:
+                run_cell(b, a.out / f"{b.name}__{look}__{kind}.json", flags(look, kind), a.episodes)
+
+
+if __name__ == "__main__":
+    main()
