@@ -587,7 +587,9 @@ def _refuse_camera(rep: dict) -> None:
     pred, (du, dv) = rep["prediction"], r["shift_px"]
     why = (f"the frames read as a camera about {r['camera_off_px']} px (at 64 wide) off its calibration (the re-aim "
            f"moves them {du:+d}, {dv:+d} px), where no score here predicts the closed loop (it tolerates such an "
-           "offset by its direction): check the camera's hand-eye calibration and log again")
+           "offset by its direction): check the camera's hand-eye calibration and log again, or log the aligned "
+           "depth too and run the `s2r eval --camera-mount` command the report then gives (a matched camera in "
+           "simulation; how well it predicts: README, \"Will my policy transfer?\")")
     if pred.get("predicted_success") is not None:
         rep["prediction"] = dict(predicted_success=None, note=why, unvalidated=pred)
     else:
