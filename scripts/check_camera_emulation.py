@@ -170,13 +170,18 @@ def summary(bundles: list[Path], out: Path) -> dict:
                 mean_error=float(err.mean()), mean_abs_error=float(np.abs(err).mean()), per_policy=per, rows=rows)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def check_parser(doc: str) -> argparse.ArgumentParser:
+    """The flags every camera check takes: its bundles, its cells' folder, episodes a cell, the summary's JSON."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--bundles", nargs="+", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
-    a = ap.parse_args()
+    return ap
+
+
+def main() -> None:
+    a = check_parser(__doc__).parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     if a.summary is None:
         for b in a.bundles:

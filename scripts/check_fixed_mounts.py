@@ -14,7 +14,6 @@ them). Each cell is an `s2r eval` JSON, skipped when it exists: a killed run res
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from check_camera_emulation import write_outcome  # noqa: E402
+from check_camera_emulation import check_parser, write_outcome  # noqa: E402
 from check_matched_camera import _rate, run_cell  # noqa: E402
 
 LOOKS = ROOT / "randomizers" / "domains" / "fixed_mounts"
@@ -66,11 +65,7 @@ def summary(bundles: list[Path], out: Path) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bundles", nargs="+", type=Path, required=True)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
+    ap = check_parser(__doc__)
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     if a.summary is not None:

@@ -23,7 +23,6 @@ look being a range of mounts where the emulation is one.
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -34,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from check_camera_emulation import CAMERA_LOOKS, composite, measured, write_outcome  # noqa: E402
+from check_camera_emulation import CAMERA_LOOKS, check_parser, composite, measured, write_outcome  # noqa: E402
 
 MOUNT = ROOT / "results" / "mount_2026-12-24.json"
 MOUNT_ACROSS = ROOT / "results" / "mount_across_2026-12-24.json"
@@ -149,15 +148,11 @@ def summary(bundles: list[Path], out: Path, across: bool = False) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bundles", nargs="+", type=Path, required=True)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--episodes", type=int, default=100)
+    ap = check_parser(__doc__)
     ap.add_argument("--measure", nargs="*", default=[], help="looks to run closed loop too (a bundle made again)")
     ap.add_argument("--across", action="store_true", help="check AE: the move across the view too")
     ap.add_argument("--oracle", type=int, choices=(5, 6), default=0,
                     help="post hoc: the camera at the look file's centres (5: roll drawn; 6: roll at its centre)")
-    ap.add_argument("--summary", type=Path, help="print (and merge into this JSON's 'outcome') the comparison")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     if a.summary is None:
