@@ -28,35 +28,39 @@ from check_matched_camera import _rate, run_cell  # noqa: E402
 
 LOOKS = ROOT / "randomizers" / "domains" / "fixed_mounts"
 READINGS = ROOT / "results" / "mount_fixed_2026-12-24.json"
+"""check AF's looks' readings (--readings: check AG's looks have their own)"""
 KINDS = ("closed", "point", "drawn")
 
 
-def readings() -> dict:
-    """look -> (mean reading [5], standard errors [5]) of its depth log's episodes."""
+def readings(path: Path) -> dict:
+    """look -> (mean reading [5], standard errors [5]) of its depth log's episodes, from check_mount.py's ``path``."""
     out = {}
-    for d in json.loads(READINGS.read_text())["domains"]:
+    for d in json.loads(path.read_text())["domains"]:
         n = d["across_read"]
         out[Path(d["domain"]).stem] = (d["mean"], [s / np.sqrt(n) for s in d["sd"]])
     return out
 
 
-def flags(look: str, kind: str) -> list[str]:
+def flags(look: str, kind: str, reads: dict) -> list[str]:
     if kind == "closed":
         return ["--profile", str(LOOKS / f"{look}.yaml")]
-    m, se = readings()[look]
+    m, se = reads[look]
     out = ["--camera-mount", *(f"{v:.4f}" for v in m[:3]), "--camera-across", *(f"{v:.4f}" for v in m[3:])]
     return out + (["--camera-mount-se", *(f"{v:.5f}" for v in se)] if kind == "drawn" else [])
 
 
-def summary(bundles: list[Path], out: Path) -> dict:
+def summary(bundles: list[Path], out: Path, reads: dict) -> dict:
     rows = []
     for b in bundles:
-        for look in sorted(readings()):
-            cells = {k: out / f"{b.name}__{look}__{k}.json" for k in KINDS}
-            if all(p.exists() for p in cells.values()):
+        for look in sorted(reads):
+            cells = {k: out / f"{b.name}__{look}__{k}.json" for k in KINDS
+                     if (out / f"{b.name}__{look}__{k}.json").exists()}
+            if {"closed", "point"} <= set(cells):
                 rows.append(dict(policy=b.name, look=look, **{k: _rate(p) for k, p in cells.items()}))
     res = dict(pairs=len(rows), rows=rows)
     for kind in ("point", "drawn"):
+        if not rows or any(kind not in r for r in rows):
+            continue
         e = np.array([r[kind] - r["closed"] for r in rows])
         res[kind] = dict(within_10=int(np.sum(np.abs(e) <= 0.10 + 1e-9)), mean_error=float(e.mean()),
                          mean_abs_error=float(np.abs(e).mean()),
@@ -66,15 +70,18 @@ def summary(bundles: list[Path], out: Path) -> dict:
 
 def main() -> None:
     ap = check_parser(__doc__)
+    ap.add_argument("--readings", type=Path, default=READINGS, help="check_mount.py's results for the looks")
+    ap.add_argument("--no-drawn", action="store_true", help="the closed loop and the point only")
     a = ap.parse_args()
+    reads = readings(a.readings)
     a.out.mkdir(parents=True, exist_ok=True)
     if a.summary is not None:
-        write_outcome(a.summary, summary(a.bundles, a.out))
+        write_outcome(a.summary, summary(a.bundles, a.out, reads))
         return
     for b in a.bundles:
-        for look in sorted(readings()):
-            for kind in KINDS:
-                run_cell(b, a.out / f"{b.name}__{look}__{kind}.json", flags(look, kind), a.episodes)
+        for look in sorted(reads):
+            for kind in KINDS[:2] if a.no_drawn else KINDS:
+                run_cell(b, a.out / f"{b.name}__{look}__{kind}.json", flags(look, kind, reads), a.episodes)
 
 
 if __name__ == "__main__":

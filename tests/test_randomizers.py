@@ -441,7 +441,7 @@ def test_shipped_domains_load_and_each_leaves_the_training_ranges():
     assert resolve("ray_traced")[2] == {"shader": "rt-fast"}
 
 
-@pytest.mark.parametrize("folder,count", [("second_set", 6), ("camera_set", 6), ("fixed_mounts", 4)])
+@pytest.mark.parametrize("folder,count", [("second_set", 6), ("camera_set", 6), ("fixed_mounts", 8)])
 def test_the_further_sets_of_domains_load_by_path_and_stay_out_of_the_default_set(folder, count):
     """Table U's looks (second_set) and check AA's camera miscalibrations (camera_set; docs/domains.md) load as
     files, each leaves `full`, and none joins domain_names(): every command's default stays the shipped twelve that
