@@ -32,10 +32,10 @@ READINGS = ROOT / "results" / "mount_fixed_2026-12-24.json"
 KINDS = ("closed", "point", "drawn")
 
 
-def readings(path: Path) -> dict:
-    """look -> (mean reading [5], standard errors [5]) of its depth log's episodes, from check_mount.py's ``path``."""
+def readings(paths: list[Path]) -> dict:
+    """look -> (mean reading [5], standard errors [5]) of its depth log's episodes, from check_mount.py's results."""
     out = {}
-    for d in json.loads(path.read_text())["domains"]:
+    for d in [d for p in paths for d in json.loads(p.read_text())["domains"]]:
         n = d["across_read"]
         out[Path(d["domain"]).stem] = (d["mean"], [s / np.sqrt(n) for s in d["sd"]])
     return out
@@ -57,7 +57,7 @@ def summary(bundles: list[Path], out: Path, reads: dict) -> dict:
                      if (out / f"{b.name}__{look}__{k}.json").exists()}
             if {"closed", "point"} <= set(cells):
                 rows.append(dict(policy=b.name, look=look, **{k: _rate(p) for k, p in cells.items()}))
-    res = dict(pairs=len(rows), rows=rows)
+    res = dict(pairs=len(rows), rows=rows, per_policy=per_policy(bundles, out, rows))
     for kind in ("point", "drawn"):
         if not rows or any(kind not in r for r in rows):
             continue
@@ -65,12 +65,31 @@ def summary(bundles: list[Path], out: Path, reads: dict) -> dict:
         res[kind] = dict(within_10=int(np.sum(np.abs(e) <= 0.10 + 1e-9)), mean_error=float(e.mean()),
                          mean_abs_error=float(np.abs(e).mean()),
                          pearson=float(np.corrcoef([r[kind] for r in rows], [r["closed"] for r in rows])[0, 1]))
+    base = [res["per_policy"][r["policy"]]["training_look"] for r in rows]
+    if rows and None not in base:
+        res["baseline_mean_abs_error"] = float(np.mean(np.abs(np.subtract(base, [r["closed"] for r in rows]))))
+    return res
+
+
+def per_policy(bundles: list[Path], out: Path, rows: list[dict]) -> dict:
+    """Each bundle's training-look success (the no-camera baseline, ``B__training_look.json`` where it exists) and
+    the Spearman rho of its point against its closed loop over its looks."""
+    from scipy.stats import spearmanr
+
+    res = {}
+    for b in bundles:
+        mine = [r for r in rows if r["policy"] == b.name]
+        base = out / f"{b.name}__training_look.json"
+        res[b.name] = dict(looks=len(mine), training_look=_rate(base) if base.exists() else None,
+                           spearman_point=float(spearmanr([r["point"] for r in mine],
+                                                          [r["closed"] for r in mine])[0]) if len(mine) > 2 else None)
     return res
 
 
 def main() -> None:
     ap = check_parser(__doc__)
-    ap.add_argument("--readings", type=Path, default=READINGS, help="check_mount.py's results for the looks")
+    ap.add_argument("--readings", type=Path, nargs="+", default=[READINGS],
+                    help="check_mount.py's results for the looks (several: their looks together)")
     ap.add_argument("--no-drawn", action="store_true", help="the closed loop and the point only")
     a = ap.parse_args()
     reads = readings(a.readings)
