@@ -235,3 +235,15 @@ def test_eval_image_shift_moves_every_frame_the_policy_sees(tmp_path):
     assert np.array_equal(moved(o), plain(dict(o, rgb=torch.from_numpy(shifted(img, 6, -3)))))
     assert not np.allclose(moved(o), plain(o), atol=1e-4)
     assert np.array_equal(shifted(img, 6, -3)[0, 0, 6], img[0, 3, 0]) and o["rgb"].numpy().tobytes() == img.tobytes()
+
+
+@pytest.mark.parametrize("flags, match", [(["--camera-across", "0.01", "0.0"], "go with --camera-mount"),
+                                          (["--camera-mount", "0.01", "0.0", "0.0", "--camera-mount-se", "0.001",
+                                            "0.001"], "3 numbers (tilt x, tilt y, along) or 5")])
+def test_eval_refuses_a_camera_mount_it_cannot_use_in_one_line(tmp_path, flags, match):
+    """The matched camera's flags come as `s2r replay` prints them: an across move or standard errors without the
+    mount, or standard errors of the wrong count, are one line and exit 2 before any episode."""
+    r = run_cli("eval", "--policy", str(ROOT / "s2r" / "pretrained" / "gen3_grasp_dice"), *flags, "--episodes", "1",
+                "--out", str(tmp_path / "x.json"))
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARN" not in ln]
+    assert r.returncode == 2 and len(lines) == 1 and match in lines[0] and not (tmp_path / "x.json").exists(), r.stderr
