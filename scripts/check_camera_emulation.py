@@ -36,30 +36,13 @@ def cells(bundle: str) -> dict:
     return out
 
 
-def moved_policy(act, du: int, dv: int):
-    """``act`` on observations whose camera channels are moved right by du and down by dv (edge pixels
-    repeated), as s2r.gap.reaim.shifted moves a log's frames."""
-    import torch
-
-    def pol(o):
-        o = dict(o)
-        for key in ("rgb", "depth"):
-            if key in o:
-                h, w = o[key].shape[1:3]
-                ys = torch.clamp(torch.arange(h) - dv, 0, h - 1)
-                xs = torch.clamp(torch.arange(w) - du, 0, w - 1)
-                o[key] = o[key][:, ys][:, :, xs]
-        return act(o)
-    return pol
-
-
 def run_bundle(bundle_dir: Path, out: Path, episodes: int) -> None:
     import torch
 
     from s2r.config import SEEDS, EnvConfig
     from s2r.deploy import load_policy
     from s2r.envs.vector import make_vector_env
-    from s2r.evaluate import bundle_policy, evaluate
+    from s2r.evaluate import bundle_policy, evaluate, moved_policy
 
     todo = {k: v for k, v in cells(bundle_dir.name).items() if not (out / f"{bundle_dir.name}__{k}.json").exists()}
     if not todo:

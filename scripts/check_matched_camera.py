@@ -14,7 +14,8 @@ information at all). One cell at a time, each an `s2r eval` JSON skipped when it
 ``--measure`` also runs those looks themselves closed loop (``B__LOOK__closed.json``): a bundle made again checks
 it is the table's bundle by them, and a new bundle gets its measured successes (which the summary then prefers to
 the tables'). ``--across`` is check AE: the readings of ``results/mount_across_2026-12-24.json``, the move across
-the view included (`--camera-across`, from the dice of the logs' grasps), in cells ``B__LOOK__across.json``.
+the view included (`--camera-across`, from the dice of the logs' grasps), in cells ``B__LOOK__across.json``; its
+summary takes ``--against here`` (the --measure cells in place of the tables' successes).
 ``--oracle 5`` / ``--oracle 6`` (post hoc, a diagnosis, not a method) mount the camera at the look file's own
 centres instead of the readings, the turn about the view drawn as training draws it (5) or at its centre too (6),
 in cells ``B__LOOK__oracle5.json`` / ``__oracle6.json``: how much of a miss is the reading, the unread turn, or a
@@ -56,8 +57,8 @@ def cell_args(look: str, across: bool = False) -> list[str]:
     return flags + (["--camera-across", f"{m[3]:.4f}", f"{m[4]:.4f}"] if across else [])
 
 
-def _cell(out: Path, bundle: str, look: str, across: bool | str) -> Path:
-    tag = across if isinstance(across, str) else "across" if across else ""
+def _cell(out: Path, bundle: str, look: str, tag: str) -> Path:
+    """A cell's JSON: ``tag`` is "" (AD's three numbers), "across" (AE) or "oracle5" / "oracle6"."""
     return out / f"{bundle}__{look}{'__' + tag if tag and look != 'training_look' else ''}.json"
 
 
@@ -92,39 +93,40 @@ def run_cell(bundle: Path, path: Path, flags: list[str], episodes: int) -> None:
     subprocess.run(cmd, check=True)
 
 
-def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str], across: bool = False,
-               oracle: int = 0) -> None:
+def run_bundle(bundle: Path, out: Path, episodes: int, measure: list[str], tag: str = "") -> None:
     for look in measure:  # first: a bundle made again that is not the table's is not worth the rest
         run_cell(bundle, out / f"{bundle.name}__{look}__closed.json", ["--profile", str(look_file(look))], episodes)
-    if oracle:
+    if tag.startswith("oracle"):
         for look in CAMERA_LOOKS:
-            run_cell(bundle, _cell(out, bundle.name, look, f"oracle{oracle}"),
-                     ["--profile", str(oracle_profile(look, oracle, out))], episodes)
+            run_cell(bundle, _cell(out, bundle.name, look, tag),
+                     ["--profile", str(oracle_profile(look, int(tag[-1]), out))], episodes)
         return
     for look in ("training_look", *CAMERA_LOOKS):
-        run_cell(bundle, _cell(out, bundle.name, look, across), cell_args(look, across), episodes)
+        run_cell(bundle, _cell(out, bundle.name, look, tag), cell_args(look, tag == "across"), episodes)
 
 
 def _rate(path: Path) -> float:
     return json.loads(path.read_text())["success_rate"]
 
 
-def per_bundle(b: Path, out: Path, meas: dict, across: bool = False) -> tuple[list, dict]:
+def per_bundle(b: Path, out: Path, meas: dict, tag: str = "", here: bool = False) -> tuple[list, dict]:
+    """One bundle's comparison, against the tables' successes or (``here``) the looks' closed loop measured here."""
     from scipy.stats import spearmanr
 
-    emu = {look: _rate(_cell(out, b.name, look, across)) for look in CAMERA_LOOKS
-           if _cell(out, b.name, look, across).exists()}
+    emu = {look: _rate(_cell(out, b.name, look, tag)) for look in CAMERA_LOOKS
+           if _cell(out, b.name, look, tag).exists()}
     base = _rate(out / f"{b.name}__training_look.json") if (out / f"{b.name}__training_look.json").exists() else None
-    here = {c: _rate(out / f"{b.name}__{c}__closed.json") for c in CAMERA_LOOKS
-            if (out / f"{b.name}__{c}__closed.json").exists()}
-    meas = {**meas, **{(b.name, c): v for c, v in here.items()}} if len(here) == len(CAMERA_LOOKS) else meas
+    closed = {c: _rate(out / f"{b.name}__{c}__closed.json") for c in CAMERA_LOOKS
+              if (out / f"{b.name}__{c}__closed.json").exists()}
+    if here:  # the looks' closed loop measured here in place of the tables' (the composite's other looks stay)
+        meas = {**meas, **{(b.name, c): v for c, v in closed.items()}}
     looks = [c for c in CAMERA_LOOKS if c in emu and (b.name, c) in meas]
-    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)],
-                 mount=readings(across is True)[c] if not isinstance(across, str) else across,
-                 measured_here=c in here and len(here) == len(CAMERA_LOOKS)) for c in looks]
+    mounts = readings(tag == "across") if not tag.startswith("oracle") else {}
+    rows = [dict(policy=b.name, look=c, emulated=emu[c], measured=meas[(b.name, c)], mount=mounts.get(c, tag),
+                 **(dict(measured_here=True) if here else {})) for c in looks]
     e, m = np.array([emu[c] for c in looks]), np.array([meas[(b.name, c)] for c in looks])
-    repro = {p.name.split("__")[1]: dict(here=_rate(p), table=meas.get((b.name, p.name.split("__")[1])))
-             for p in sorted(out.glob(f"{b.name}__*__closed.json"))}
+    tables = measured()
+    repro = {c: dict(here=v, table=tables.get((b.name, c))) for c, v in closed.items()}
     return rows, dict(
         looks=len(looks), training_look=base, mean_error=float(np.mean(e - m)) if looks else None,
         mean_abs_error=float(np.mean(np.abs(e - m))) if looks else None,
@@ -134,10 +136,10 @@ def per_bundle(b: Path, out: Path, meas: dict, across: bool = False) -> tuple[li
         composite=composite(b.name, emu, meas), reproduced=repro or None)
 
 
-def summary(bundles: list[Path], out: Path, across: bool = False) -> dict:
+def summary(bundles: list[Path], out: Path, tag: str = "", here: bool = False) -> dict:
     meas, rows, per = measured(), [], {}
     for b in bundles:
-        r, per[b.name] = per_bundle(b, out, meas, across)
+        r, per[b.name] = per_bundle(b, out, meas, tag, here)
         rows += r
     err = np.array([r["emulated"] - r["measured"] for r in rows])
     pearson = float(np.corrcoef([r["emulated"] for r in rows], [r["measured"] for r in rows])[0, 1]) \
@@ -151,15 +153,18 @@ def main() -> None:
     ap = check_parser(__doc__)
     ap.add_argument("--measure", nargs="*", default=[], help="looks to run closed loop too (a bundle made again)")
     ap.add_argument("--across", action="store_true", help="check AE: the move across the view too")
+    ap.add_argument("--against", choices=("tables", "here"), default="tables",
+                    help="the summary's measured successes: the transfer tables' (AD) or the --measure cells (AE)")
     ap.add_argument("--oracle", type=int, choices=(5, 6), default=0,
                     help="post hoc: the camera at the look file's centres (5: roll drawn; 6: roll at its centre)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
+    tag = f"oracle{a.oracle}" if a.oracle else "across" if a.across else ""
     if a.summary is None:
         for b in a.bundles:
-            run_bundle(b, a.out, a.episodes, a.measure, a.across, a.oracle)
+            run_bundle(b, a.out, a.episodes, a.measure, tag)
         return
-    write_outcome(a.summary, summary(a.bundles, a.out, f"oracle{a.oracle}" if a.oracle else a.across))
+    write_outcome(a.summary, summary(a.bundles, a.out, tag, a.against == "here"))
 
 
 if __name__ == "__main__":

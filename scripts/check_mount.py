@@ -47,13 +47,12 @@ def read_log(path: Path) -> list[tuple[list, list]]:
                 info[m.log_time] = np.array(msg.k).reshape(3, 3)
             else:
                 joints[m.log_time] = np.array(msg.position)
-    from s2r.deploy.mount import dice_sightings
+    from s2r.deploy.mount import dice_sightings, episode_spans
 
     stamps = sorted(depth)
     period = min(np.diff(stamps)) if len(stamps) > 1 else 1
-    cuts = [0] + [k for k in range(1, len(stamps)) if stamps[k] - stamps[k - 1] > 2 * period] + [len(stamps)]
     out = []
-    for a, b in zip(cuts, cuts[1:]):
+    for a, b in episode_spans(np.array(stamps), 2 * period):
         ts = stamps[a:b]
         tcp = [np.asarray(contract.tcp_pose(joints[t][:len(contract.ARM_JOINTS)])) for t in ts]
         states = np.array([contract.state_vector(joints[t], p) for t, p in zip(ts, tcp)])

@@ -44,6 +44,15 @@ CLOSED_FRACTION = 0.6
 """a frame is the episode's close when its finger joints read below this share of their opening at its start"""
 
 
+def episode_spans(times_ns: np.ndarray, gap_ns: int) -> list[tuple[int, int]]:
+    """[(first, end), ...] of the frames' episodes: a new one wherever the clock jumps by more than ``gap_ns``."""
+    t = np.asarray(times_ns, np.int64)
+    if not len(t):
+        return []
+    starts = np.flatnonzero(np.r_[True, np.diff(t) > gap_ns])
+    return [(int(a), int(b)) for a, b in zip(starts, np.r_[starts[1:], len(t)])]
+
+
 def dice_sightings(times_ns: np.ndarray, states: np.ndarray, gap_ns: int) -> list[tuple[int, np.ndarray]]:
     """(frame index, the dice's place xy in the base frame) for each frame that sees a resting dice of a grasp:
     episodes split where the clock jumps by more than ``gap_ns``; in each, the first frame whose fingers read closed
@@ -54,9 +63,8 @@ def dice_sightings(times_ns: np.ndarray, states: np.ndarray, gap_ns: int) -> lis
     t, st = np.asarray(times_ns, np.int64), np.asarray(states, np.float64)
     fingers = [contract.STATE.index(f"qpos.{j}") for j in contract.GRIPPER_JOINTS]
     xyz = contract.STATE.slice("tcp_pose")
-    starts = np.flatnonzero(np.r_[True, np.diff(t) > gap_ns])
     out = []
-    for a, b in zip(starts, np.r_[starts[1:], len(t)]):
+    for a, b in episode_spans(t, gap_ns):
         q = np.abs(st[a:b][:, fingers]).mean(1)
         shut = np.flatnonzero(q < CLOSED_FRACTION * q[0])
         if not len(shut) or q[0] <= 0 or shut[0] == 0:
@@ -66,11 +74,12 @@ def dice_sightings(times_ns: np.ndarray, states: np.ndarray, gap_ns: int) -> lis
     return out
 
 
-def _points(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
-    v, u = np.mgrid[0:depth_m.shape[0], 0:depth_m.shape[1]]
-    z = np.asarray(depth_m, np.float64)
-    x = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1).reshape(-1, 3)
-    return x[np.isfinite(x[:, 2]) & (x[:, 2] > 0.02)]
+def _points(depth_m: np.ndarray, K: np.ndarray, stride: int = 1) -> np.ndarray:
+    """Every ``stride``-th pixel with a valid depth, back-projected: [n, 3] in the optical frame (m)."""
+    v, u = np.mgrid[0:depth_m.shape[0]:stride, 0:depth_m.shape[1]:stride]
+    z = np.asarray(depth_m, np.float64)[::stride, ::stride]
+    ok = np.isfinite(z) & (z > 0.02)
+    return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1)[ok]
 
 
 def across_view(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], plane: np.ndarray) -> dict:
@@ -109,10 +118,8 @@ def spread(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], times_n
     """How sure the log's reading is: each episode (frames split where the clock jumps by more than ``gap_ns``) read
     alone, and the readings' standard deviation and standard error (sd / sqrt(episodes)) per number, in the order
     tilt x, tilt y, along the view, across x, across y (None where fewer than two episodes read it)."""
-    t = np.asarray(times_ns, np.int64)
-    starts = np.flatnonzero(np.r_[True, np.diff(t) > gap_ns])
     rows = []
-    for a, b in zip(starts, np.r_[starts[1:], len(t)]):
+    for a, b in episode_spans(times_ns, gap_ns):
         r = mount_error(frames[a:b], [(k - a, p) for k, p in sightings if a <= k < b])
         if r["tilt_rad"] is not None:
             rows.append(r["tilt_rad"] + [r["along_view_m"]] + (r.get("across_view_m") or [np.nan, np.nan]))
@@ -129,10 +136,7 @@ def plane_rows(depth_m: np.ndarray, K: np.ndarray, tcp: np.ndarray, stride: int 
     ``depth_m`` [H, W] metres, ``K`` its 3x3 intrinsics, ``tcp`` [7] the tcp pose from its joint state."""
     R, c = contract.camera_poses(np.asarray(tcp, np.float64)[None])
     R, c = R[0], c[0]
-    v, u = np.mgrid[0:depth_m.shape[0]:stride, 0:depth_m.shape[1]:stride]
-    z = np.asarray(depth_m, np.float64)[::stride, ::stride]
-    ok = np.isfinite(z) & (z > 0.02)
-    x = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1)[ok]
+    x = _points(depth_m, K, stride)
     up = R.T @ np.array([0.0, 0.0, 1.0])  # the base's up in the optical frame
     # height of R (x + omega x x + t) + c above z = 0, to first order in (omega, t)
     return np.concatenate([np.cross(x, up), np.tile(up, (len(x), 1))], 1), -(x @ up + c[2])
