@@ -428,3 +428,35 @@ def test_the_blend_headline_averages_the_mix_and_the_virtual_loop_within_each_po
     assert out["predicted_success"] == pytest.approx(np.clip(cal["intercept"] + cal["slope"] * x, 0, 1))
     # a log the loop could not re-drive has no blend: the calibration's fallback or a note, never a number from half
     assert blend_value(gap_values({"open_loop_error": gap["open_loop_error"]}), cal["blend"]) is None
+
+
+def test_the_composite_puts_a_flagged_looks_matched_success_on_its_policys_own_line_by_hand():
+    from s2r.gap.calibration import PER_POLICY, metric_scores
+    from s2r.gap.composite import COMPOSITE, composite, outside_training
+
+    def pair(pol, dom, x, s):
+        return dict(policy=pol, domain=dom, success_rate=s, episodes=100, gap={PER_POLICY: x})
+
+    # policy a: on its three unflagged looks success = 0.9 - 0.2 x exactly; the flagged d4 measured 0.80, its offline
+    # value 3.0 would place it last, the matched camera's 0.75 puts it at x = (0.75 - 0.9) / -0.2 = 0.75
+    a = [pair("a", "d1", 0.0, 0.9), pair("a", "d2", 1.0, 0.7), pair("a", "d3", 2.0, 0.5), pair("a", "d4", 3.0, 0.8)]
+    b = [pair("b", "d1", 0.0, 0.6), pair("b", "d2", 1.0, 0.4), pair("b", "d3", 2.0, 0.2), pair("b", "d4", 3.0, 0.1)]
+    preds = [dict(policy=p["policy"], domain=p["domain"], metric=PER_POLICY, measured=p["success_rate"],
+                  predicted=p["success_rate"] + 0.05, within_10=True, note=None) for p in a + b]
+    preds[3] = dict(preds[3], predicted=0.3, within_10=False)  # the offline line's miss on the flagged look
+    out = composite(a + b, preds, {("a", "d4"): 0.75, ("b", "d4"): 0.28})
+    v = {(r["policy"], r["domain"]): r["value"] for r in out["values"]}
+    assert v[("a", "d4")] == pytest.approx(0.75) and v[("a", "d1")] == 0.0
+    assert v[("b", "d4")] == pytest.approx((0.28 - 0.6) / -0.2)  # b's line: 0.6 - 0.2 x
+    # values 0, 1, 2, 0.75 against 0.9, 0.7, 0.5, 0.8: in order; the headline's 0, 1, 2, 3: rho 1 - 6 * 14 / 60
+    assert out["spearman_within"]["a"] == pytest.approx(-1.0)
+    assert metric_scores(a + b, PER_POLICY)["spearman_within"]["a"] == pytest.approx(-0.4)
+    assert out["flagged"] == ["d4"] and out["lodo_within_10"] == pytest.approx(7 / 8)  # b's 0.28 is 18 points off
+    m = {(q["policy"], q["domain"]): q for q in out["predictions"]}
+    assert m[("a", "d4")]["predicted"] == 0.75 and m[("a", "d4")]["within_10"]
+    assert m[("a", "d4")]["metric"] == "matched_camera" and not m[("b", "d4")]["within_10"]
+    assert a[3]["gap"][PER_POLICY] == 3.0 and COMPOSITE not in a[3]["gap"]  # the table's pairs are left as they were
+    # a mount reading against `full`'s ranges (+-0.05 rad, +-10 mm): an unread move across is not judged
+    assert outside_training([0.057, -0.01, 0.002, 0.014, -0.009], 0.05, 0.01) == ["tilt x", "across x"]
+    assert outside_training([0.01, -0.01, -0.012, None, None], 0.05, 0.01) == ["along the view"]
+    assert outside_training([0.0, 0.0, 0.0, 0.004, 0.0042], 0.05, 0.01) == []
