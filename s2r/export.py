@@ -159,6 +159,7 @@ def policy_meta(env: EnvConfig, ckpt: dict, env_info: dict) -> dict:
         "workspace": contract.workspace_json(),
         "randomization_profile": env.profile,
         "object": object_json(env),
+        "camera_mount": camera_mount_json(env),
         "training": {"global_step": ckpt["global_step"], "update": ckpt["update"],
                      "eval_success_rate": ckpt.get("eval_success_rate"), "best_eval_success_rate": ckpt.get("best"),
                      "reward_mode": env.reward_mode, "seed": ckpt["config"].get("seed")},
@@ -180,6 +181,26 @@ def object_json(env: EnvConfig) -> dict:
         return {"dice_edge_m": [contract.DICE_EDGE_M] * 2, "source": "the task's default dice (object axis off)"}
     lo, hi = axis.ranges["dice_size"].bounds
     return {"dice_edge_m": [float(lo), float(hi)], "source": f"profile {env.profile}: object.dice_size"}
+
+
+def camera_mount_json(env: EnvConfig) -> dict:
+    """The wrist camera's mount offsets the policy was trained on, per component ([lo, hi] each): its profile's
+    ``camera.offset_xyz`` (across the view x, y, along it; metres) and ``offset_rpy`` (turned about the optical x, y,
+    z axes; radians), or the calibrated mount where the camera axis is off. A replay compares the mount a depth log
+    reads with them (s2r.deploy.mount.outside_training)."""
+    from s2r.randomizers.profiles import load_profile
+
+    axis = load_profile(env.profile, env.axes).get("camera")
+    if not axis.enabled:
+        return {"offset_xyz_m": [[0.0, 0.0]] * 3, "offset_rpy_rad": [[0.0, 0.0]] * 3,
+                "source": "the calibrated mount (camera axis off)"}
+
+    def parts(key: str) -> list:
+        r = axis.ranges[key]
+        return [list(map(float, p.bounds)) for p in (r.parts if r.dist == "per_axis" else [r] * 3)]
+
+    return {"offset_xyz_m": parts("offset_xyz"), "offset_rpy_rad": parts("offset_rpy"),
+            "source": f"profile {env.profile}: camera.offset_xyz / offset_rpy"}
 
 
 def sim_reference(agent: ActorCritic, env: EnvConfig, episodes: int, seed: int, num_envs: int):

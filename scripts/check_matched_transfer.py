@@ -28,14 +28,14 @@ from s2r.io import write_json  # noqa: E402
 
 def flagged(readings: Path) -> dict:
     """look -> (its mean reading, the numbers outside `full`'s camera ranges), for the looks that have any."""
-    from s2r.gap.composite import outside_training
-    from s2r.randomizers.axes import CameraRandomizer
+    from s2r.config import EnvConfig
+    from s2r.deploy.mount import outside_training, training_bounds
+    from s2r.export import camera_mount_json
 
-    d = CameraRandomizer.defaults
-    tilt, offset = max(map(abs, d["offset_rpy"])), max(map(abs, d["offset_xyz"]))
+    bounds = training_bounds(camera_mount_json(EnvConfig(profile="full")))
     out = {}
     for row in json.loads(readings.read_text())["domains"]:
-        off = outside_training(row["mean"], tilt, offset)
+        off = outside_training(row["mean"], bounds)
         if off:
             out[Path(row["domain"]).stem] = (row["mean"], off)
     return out

@@ -94,6 +94,9 @@ def test_policy_json_states_the_workspace_and_the_layouts(bundle):
     assert meta["env"]["max_episode_steps"] == meta["max_episode_steps"] == 12
     # the dice it was trained on (full: object.dice_size), which a replay compares the log's grasped edge with
     assert meta["object"]["dice_edge_m"] == [0.016, 0.025]
+    # and the camera mounts (full: +-10 mm, +-0.05 rad), which a replay compares a depth log's reading with
+    assert meta["camera_mount"]["offset_xyz_m"] == [[-0.01, 0.01]] * 3
+    assert meta["camera_mount"]["offset_rpy_rad"] == [[-0.05, 0.05]] * 3
 
 
 def test_the_training_dice_follow_the_profile():
@@ -103,6 +106,20 @@ def test_the_training_dice_follow_the_profile():
     assert object_json(EnvConfig(profile="light"))["dice_edge_m"] == [0.018, 0.022]
     assert object_json(EnvConfig(profile="none"))["dice_edge_m"] == [contract.DICE_EDGE_M] * 2
     assert object_json(EnvConfig(profile="full", axes="texture"))["dice_edge_m"] == [contract.DICE_EDGE_M] * 2
+
+
+def test_the_training_camera_mounts_follow_the_profile_component_by_component(tmp_path):
+    from s2r.config import EnvConfig
+    from s2r.export import camera_mount_json
+
+    assert camera_mount_json(EnvConfig(profile="light"))["offset_rpy_rad"] == [[-0.015, 0.015]] * 3
+    assert camera_mount_json(EnvConfig(profile="none"))["offset_xyz_m"] == [[0.0, 0.0]] * 3  # the axis off
+    prof = tmp_path / "mount.json"  # a per-axis range: each component's own bounds, a fixed one at its value
+    prof.write_text(json.dumps(dict(name="m", base="full", camera=dict(
+        offset_xyz={"per_axis": [[-0.02, 0.0], {"fixed": 0.004}, [-0.01, 0.01]]}))))
+    got = camera_mount_json(EnvConfig(profile=str(prof)))
+    assert got["offset_xyz_m"] == [[-0.02, 0.0], [0.004, 0.004], [-0.01, 0.01]]
+    assert got["offset_rpy_rad"] == [[-0.05, 0.05]] * 3
 
 
 def test_bundle_forward_keeps_the_tcp_above_the_floor(bundle):

@@ -432,7 +432,7 @@ def test_the_blend_headline_averages_the_mix_and_the_virtual_loop_within_each_po
 
 def test_the_composite_puts_a_flagged_looks_matched_success_on_its_policys_own_line_by_hand():
     from s2r.gap.calibration import PER_POLICY, metric_scores
-    from s2r.gap.composite import COMPOSITE, composite, outside_training
+    from s2r.gap.composite import COMPOSITE, composite
 
     def pair(pol, dom, x, s):
         return dict(policy=pol, domain=dom, success_rate=s, episodes=100, gap={PER_POLICY: x})
@@ -456,7 +456,4 @@ def test_the_composite_puts_a_flagged_looks_matched_success_on_its_policys_own_l
     assert m[("a", "d4")]["predicted"] == 0.75 and m[("a", "d4")]["within_10"]
     assert m[("a", "d4")]["metric"] == "matched_camera" and not m[("b", "d4")]["within_10"]
     assert a[3]["gap"][PER_POLICY] == 3.0 and COMPOSITE not in a[3]["gap"]  # the table's pairs are left as they were
-    # a mount reading against `full`'s ranges (+-0.05 rad, +-10 mm): an unread move across is not judged
-    assert outside_training([0.057, -0.01, 0.002, 0.014, -0.009], 0.05, 0.01) == ["tilt x", "across x"]
-    assert outside_training([0.01, -0.01, -0.012, None, None], 0.05, 0.01) == ["along the view"]
-    assert outside_training([0.0, 0.0, 0.0, 0.004, 0.0042], 0.05, 0.01) == []
+

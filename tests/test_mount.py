@@ -99,3 +99,14 @@ def test_the_move_across_the_view_is_read_from_the_dice_where_the_grasp_closed(o
 
     u = spread(frames, sightings, np.array(times), 2_000_000_000)  # each episode read alone
     assert u["episodes_read"] == 3 and all(v is not None and v < 0.003 for v in u["se"]), u
+
+
+def test_a_mount_reading_outside_the_training_offsets_by_hand():
+    from s2r.deploy.mount import outside_training, training_bounds
+
+    full = dict(offset_xyz_m=[[-0.01, 0.01]] * 3, offset_rpy_rad=[[-0.05, 0.05]] * 3)  # export's camera_mount_json
+    b = training_bounds(dict(full, offset_xyz_m=[[-0.01, 0.01], [-0.01, 0.01], [-0.002, 0.012]]))
+    assert b[2] == (-0.002, 0.012) and b[0] == (-0.05, 0.05)  # along the view is offset_xyz's z
+    assert outside_training([0.057, -0.01, 0.002, 0.014, -0.009], b) == ["tilt x", "across x"]
+    assert outside_training([0.01, -0.01, -0.003, None, None], b) == ["along the view"]  # an unread move: not judged
+    assert outside_training([0.0, 0.0, 0.011, 0.004, 0.0042], b) == []

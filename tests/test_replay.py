@@ -613,6 +613,11 @@ def test_record_depth_logs_the_registered_depth_and_leaves_the_colour_frames_alo
     assert all(0.045 < w < 0.07 for w in mount["tilt_rad"]) and 0.008 < mount["along_view_m"] < 0.016, mount
     assert all(0.007 < d < 0.018 for d in mount["across_view_m"]), mount  # 10-14 mm across too, from its grasp
     assert "turned +0.0" in (tmp_path / "o" / "report.md").read_text()
+    # the shipped bundle was trained on `full`'s +-0.05 rad and +-10 mm (policy.json's camera_mount): this is outside
+    assert mount["outside_training"] == ["tilt x", "along the view", "across x", "across y"]
+    caution = topics[IMAGE]["prediction"]["caution"]
+    assert "outside the offsets this policy was trained on" in caution and "--camera-mount" in caution
+    assert "outside the offsets this policy was trained on (tilt x" in (tmp_path / "o" / "report.md").read_text()
 
 
 def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_runs(tmp_path):
@@ -641,8 +646,9 @@ def test_a_camera_mounted_as_a_log_reads_it_is_read_back_and_its_eval_command_ru
     assert np.allclose(mount["tilt_rad"], [0.04, -0.025], atol=0.004) and abs(mount["along_view_m"] - 0.009) < 0.0015
     assert np.allclose(mount["across_view_m"], [0.012, -0.008], atol=0.003) and mount["sightings"] >= 4, mount
     assert mount["uncertainty"]["episodes_read"] == 2 and None not in mount["uncertainty"]["se"]
-    line = next(x for x in (tmp_path / "o" / "report.md").read_text().splitlines() if "--camera-mount" in x)
-    cmd = shlex.split(line.split("`s2r ")[-1].rstrip("`"))
+    assert mount["outside_training"] == ["across x"]  # 12 mm across, training's `full` +-10 mm
+    line = next(x for x in (tmp_path / "o" / "report.md").read_text().splitlines() if "eval --policy" in x)
+    cmd = shlex.split(line.split("`s2r ")[-1].split("`")[0])
     out = tmp_path / "eval.json"
     r = run_cli(*[str(out) if a == "eval.json" else a for a in cmd], "--episodes", "1", "--profile", str(profile))
     assert r.returncode == 0, r.stderr[-2000:]

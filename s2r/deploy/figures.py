@@ -240,7 +240,15 @@ def _mount_line(t: dict, policy: str) -> str:
             f"axes and moved {m['along_view_m'] * 1000:+.1f} mm along its view{across} from its calibration (the "
             f"table plane in {m['frames']} depth frames{_se_text(m)}). The closed loop of this policy with its camera "
             f"so mounted in simulation: `s2r eval --policy {policy} --camera-mount {rx:.4f} {ry:.4f} "
-            f"{m['along_view_m']:.4f}{flag} --out eval.json`")
+            f"{m['along_view_m']:.4f}{flag} --out eval.json`{_outside_text(m)}")
+
+
+def _outside_text(m: dict) -> str:
+    off = m.get("outside_training")
+    if not off:
+        return ""
+    return (f". It lies outside the offsets this policy was trained on ({', '.join(off)}): there the offline score "
+            "misjudges the closed loop and this command predicts it (README, \"Will my policy transfer?\")")
 
 
 def _se_text(m: dict) -> str:

@@ -172,3 +172,22 @@ def mount_error(frames: list[tuple], sightings: list[tuple[int, np.ndarray]] | N
         return out | across
     return out | across | dict(note=out["note"] + "; the move across the view (optical x, y) from the dice where "
                                                   "the grasps closed on it")
+
+
+READ = ("tilt x", "tilt y", "along the view", "across x", "across y")
+"""the numbers of a mount reading, in order (mount_error's tilt_rad, along_view_m, across_view_m)"""
+
+
+def training_bounds(camera_mount: dict) -> list[tuple[float, float]]:
+    """policy.json's ``camera_mount`` (the offsets the policy was trained on, s2r.export.camera_mount_json) as the
+    [lo, hi] of each number a reading has (READ): offset_rpy's x and y, offset_xyz's z, x and y."""
+    xyz, rpy = camera_mount["offset_xyz_m"], camera_mount["offset_rpy_rad"]
+    return [tuple(rpy[0]), tuple(rpy[1]), tuple(xyz[2]), tuple(xyz[0]), tuple(xyz[1])]
+
+
+def outside_training(reading, bounds: list[tuple[float, float]]) -> list[str]:
+    """Which numbers of a mount reading (tilt x, tilt y, along[, across x, across y]) lie outside the training
+    ``bounds`` (training_bounds): empty where the camera reads as a mount training drew. An unread number (None) is
+    not judged."""
+    return [n for n, v, (lo, hi) in zip(READ, reading, bounds) if v is not None and not lo <= float(v) <= hi]
+

@@ -336,6 +336,7 @@ class Replayer:
         for ts in states.values():
             info = intr.get(ts.settings.info_topic) if ts.settings.info_topic else None
             report["topics"].append(self.topic_report(ts, info, logged, joint_state_msgs, out_dir, path))
+        _flag_mount(report["topics"], self.meta.get("camera_mount"))
         return report
 
     @staticmethod
@@ -574,6 +575,33 @@ def _caution_object(rep: dict) -> None:
            f"{lo * 1000:g}-{hi * 1000:g} mm dice this policy was trained on: the misses are counted with the training "
            "dice's tolerance, so trust the level less (a smaller object needs more precision than they ask)")
     pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
+
+
+def _flag_mount(topics: list[dict], trained: dict | None) -> None:
+    """A depth topic's mount reading set beside the offsets the bundle was trained on (policy.json's
+    ``camera_mount``; a bundle exported before it has none); where it lies outside them, every prediction of the
+    file's colour topics carries a caution that points to the matched camera: the offline scores misjudge such a
+    camera (checks AA-AC), the matched camera predicted it within 10 points on 22 of 24 single mounts (AF, AG) and on
+    the flagged looks of Table AH (docs/decisions.md, 2026-12-24)."""
+    from .mount import outside_training, training_bounds
+
+    off = []
+    for t in topics:
+        m = t.get("camera_mount") or {}
+        if m.get("tilt_rad") is None or trained is None:
+            continue
+        reading = [*m["tilt_rad"], m["along_view_m"], *(m.get("across_view_m") or [None, None])]
+        m["outside_training"] = outside_training(reading, training_bounds(trained))
+        off += m["outside_training"]
+    if not off:
+        return
+    why = (f"the depth reads the camera's mount outside the offsets this policy was trained on "
+           f"({', '.join(sorted(set(off)))}), where the offline scores misjudge the closed loop: run the `s2r eval "
+           "--camera-mount` command this report gives (the matched camera) for this policy's success so mounted")
+    for t in topics:
+        pred = t.get("prediction")
+        if pred is not None:
+            pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
 
 
 def _refuse_camera(rep: dict) -> None:

@@ -17,15 +17,6 @@ from s2r.gap.calibration import PER_POLICY, fit, metric_scores
 
 COMPOSITE = "composite_matched_camera"
 
-def outside_training(reading: list[float] | tuple, tilt_half_rad: float, offset_half_m: float) -> list[str]:
-    """Which numbers of a mount reading (tilt x, tilt y, along[, across x, across y]) lie outside a training profile's
-    camera ranges, given as half-widths (`full`'s: s2r.randomizers.axes.CameraRandomizer.defaults, +-0.05 rad and
-    +-10 mm): empty where the camera reads as a mount training drew. An unread number (None) is not judged."""
-    names = ("tilt x", "tilt y", "along the view", "across x", "across y")
-    limits = (tilt_half_rad,) * 2 + (offset_half_m,) * 3
-    return [n for n, v, lim in zip(names, reading, limits) if v is not None and abs(float(v)) > lim]
-
-
 def composite(pairs: list[dict], predictions: list[dict], matched: dict, metric: str = PER_POLICY) -> dict:
     """The composite of a table whose headline values (``metric``, in each pair's gap) and leave-one-domain-out
     ``predictions`` exist, with ``matched`` {(policy, domain): the matched camera's success} for the flagged pairs.
@@ -55,4 +46,4 @@ def _inverse(line: dict | None, success: float) -> float | None:
     return float((success - line["intercept"]) / line["slope"])
 
 
-__all__ = ["COMPOSITE", "composite", "outside_training"]
+__all__ = ["COMPOSITE", "composite"]
