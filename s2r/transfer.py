@@ -59,6 +59,16 @@ class TransferConfig:
     calibrate: bool = True
     """fit each bundle's success-from-gap calibration and write it beside the bundle (calibration.json), where
     `s2r replay` reads it to report predicted_success"""
+    matched_camera: bool = False
+    """also read each domain's wrist-camera mount from a depth log (``mount_episodes`` expert episodes on the gap
+    log's first seeds, s2r record --depth, read by s2r replay); where it lies outside ``mount_profile``'s camera
+    ranges, run every policy closed loop in ``mount_profile`` with the camera so mounted (the matched camera) and add
+    the composite verdict (s2r.gap.composite): those looks predicted by the matched camera, the rest by the headline"""
+    mount_profile: str = "full"
+    """whose camera ranges flag a look, and whose world the matched camera runs in"""
+    mount_episodes: int = 10
+    """expert episodes in each domain's depth log (the mount's reading; 10 read every look within 0.005 rad and
+    1 mm of its centre, docs/decisions.md 2026-12-24)"""
     headline: Optional[str] = None
     """a headline metric fixed in advance (one of s2r.gap.calibration.METRICS, chosen on earlier tables): every
     leave-one-domain-out fold calibrates it instead of choosing one, so the verdict tests that choice on new
@@ -114,7 +124,9 @@ def _check(cfg: TransferConfig) -> None:
             raise UserError(f"{p}: a bundle shipped inside the s2r package, whose calibration.json this run would "
                             f"overwrite (it is refitted with scripts/recalibrate.py): copy it (cp -r {p} DIR) and "
                             "pass the copy, or add --no-calibrate")
-    for d in cfg.domains:
+    if cfg.matched_camera and cfg.mount_episodes < 1:
+        raise UserError("--mount-episodes must be at least 1")
+    for d in [*cfg.domains, *([cfg.mount_profile] if cfg.matched_camera else [])]:
         try:
             load_profile(d)
         except (ProfileError, ValueError) as e:
@@ -241,6 +253,8 @@ def run(cfg: TransferConfig) -> dict:
     result.update(config=dict(episodes=cfg.episodes, seed=cfg.seed, log_episodes=cfg.log_episodes,
                               log_seed=cfg.log_seed, log_size=size, domains=list(cfg.domains),
                               policies=[str(p) for p in cfg.policies], headline=cfg.headline))
+    if cfg.matched_camera:
+        result["composite"] = matched_composite(cfg, pairs, result, size)
     write_json(out / "transfer.json", result)
     plot_pairs(pairs, result, out / "transfer.png")
     if cfg.calibrate:
@@ -249,6 +263,63 @@ def run(cfg: TransferConfig) -> dict:
     return dict(out=str(out / "transfer.json"), pairs=len(pairs), headline=result["headline"]["metric"],
                 pearson=result["headline"].get("pearson"), mmrv=result["headline"].get("mmrv"),
                 mmrv_pooled=result["headline"].get("mmrv_pooled"))
+
+
+def mount_flag(cfg: TransferConfig, domain: str, size: int) -> dict:
+    """A domain's camera mount as `s2r replay` reads it from a depth log of its first expert episodes, and which of
+    its numbers lie outside ``mount_profile``'s camera ranges (kept in mount/DOMAIN.json: read once)."""
+    from s2r.deploy.mount import outside_training, training_bounds
+    from s2r.deploy.replay import ReplayConfig
+    from s2r.deploy.replay import run as replay
+    from s2r.export import camera_mount_json
+    from s2r.record import DEPTH_TOPIC, RecordConfig
+    from s2r.record import run as record
+
+    out, dname = Path(cfg.out) / "mount", _domain_name(domain)
+    path = out / f"{dname}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    log = Path(cfg.out) / "logs" / f"{dname}_{size}px_depth{cfg.mount_episodes}.mcap"
+    if not log.exists():
+        record(RecordConfig(out=log, episodes=cfg.mount_episodes, seed=cfg.log_seed, log_size=size, depth=True,
+                            env=EnvConfig(profile=domain), torch_threads=cfg.torch_threads))
+    replay(ReplayConfig(policy=Path(cfg.policies[0]), mcap=log, out=out / dname, figures=False, copy_camera=False,
+                        tta=False, virtual_loop=False, reaim=False, torch_threads=cfg.torch_threads))
+    topics = json.loads((out / dname / "report.json").read_text())["files"][0]["topics"]
+    m = next(t for t in topics if t["topic"] == DEPTH_TOPIC)["camera_mount"]
+    reading = None if m.get("tilt_rad") is None else [*m["tilt_rad"], m["along_view_m"],
+                                                      *(m.get("across_view_m") or [None, None])]
+    bounds = training_bounds(camera_mount_json(EnvConfig(profile=cfg.mount_profile)))
+    flag = dict(domain=dname, reading=reading, note=m.get("note"),
+                outside=outside_training(reading, bounds) if reading else [])
+    write_json(path, flag)
+    return flag
+
+
+def matched_success(cfg: TransferConfig, pair: dict, reading: list) -> float:
+    """The pair's policy closed loop in ``mount_profile`` with the camera mounted at ``reading`` (the pair's episode
+    count and seeds; kept in matched/POLICY__DOMAIN.json)."""
+    from s2r.evaluate import EvalConfig
+    from s2r.evaluate import run as evaluate
+
+    path = Path(cfg.out) / "matched" / f"{pair['policy']}__{pair['domain']}.json"
+    if not path.exists():
+        evaluate(EvalConfig(out=path, policy=Path(pair["bundle"]), episodes=cfg.episodes, seed=cfg.seed,
+                            profile=cfg.mount_profile, camera_mount=tuple(reading[:3]),
+                            camera_across=None if None in reading[3:5] else tuple(reading[3:5]),
+                            num_envs=cfg.num_envs, torch_threads=cfg.torch_threads, ray=cfg.ray))
+    return json.loads(path.read_text())["success_rate"]
+
+
+def matched_composite(cfg: TransferConfig, pairs: list[dict], result: dict, size: int) -> dict:
+    """The composite verdict (s2r.gap.composite) of this table: its flagged looks by the matched camera."""
+    from s2r.gap.composite import composite
+
+    flags = {_domain_name(d): mount_flag(cfg, d, size) for d in cfg.domains}
+    matched = {(p["policy"], p["domain"]): matched_success(cfg, p, flags[p["domain"]]["reading"])
+               for p in pairs if flags[p["domain"]]["outside"]}
+    comp = composite(result["pairs"], result["lodo_predictions"], matched, result["headline"]["metric"])
+    return dict(comp, mount_profile=cfg.mount_profile, readings=flags)
 
 
 def _write_calibrations(cfg: TransferConfig, names: list[str], result: dict) -> None:
@@ -297,6 +368,11 @@ def verdict_lines(result: dict) -> list[str]:
                      f" (reliability {c['reliability']:.2f}); a perfect score's rho {c['median_rho']} in the median "
                      f"re-measurement, >= {-RANKS_RHO} in {c['reaches']:.0%}; within 10 points held out "
                      f"{_fmt(c.get('within_10'), '.0%')}")
+    if result.get("composite"):
+        c = result["composite"]
+        lines.append(f"  composite (looks whose depth reads the camera outside {c['mount_profile']}'s mounts predicted by "
+                     f"the matched camera: {c['flagged'] or 'none'}): Pearson r {c['pearson']}, Spearman within "
+                     f"{c['spearman_within']}, MMRV {c['mmrv']}, within 10 points {c['lodo_within_10']}")
     for m, s in result["metrics"].items():
         lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "
                      f"within (worst) {s['spearman_within_max']}")

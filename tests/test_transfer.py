@@ -231,7 +231,8 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     pairs; the bundle's calibration makes `s2r replay` report a predicted success (or why not)."""
     pol = tmp_path / "policy"
     shutil.copytree(bundle, pol)
-    (tmp_path / "mine.yaml").write_text("name: mine\nbase: full\nlighting: {ambient: [0.7, 0.8]}\n")
+    (tmp_path / "mine.yaml").write_text("name: mine\nbase: full\nlighting: {ambient: [0.7, 0.8]}\n"
+                                        "camera: {offset_xyz: [0.015, 0.02]}\n")  # moved beyond training's 10 mm
     out = tmp_path / "t"
     args = ["transfer", "--policies", str(pol), "--domains", "grey_dice", "overexposed", str(tmp_path / "mine.yaml"),
             "--out", str(out), "--episodes", "2", "--log-episodes", "1", "--num-envs", "1"]
@@ -303,6 +304,22 @@ def test_transfer_end_to_end_on_an_unseen_domain_file_resumes_and_calibrates_the
     blended = json.loads((out / "transfer.json").read_text())
     assert blended["headline"]["metric"] == "phase_mix_virtual_blend"
     assert all(p["gap"]["virtual_loop"] is not None for p in blended["pairs"])
+    assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
+    # the matched camera: each look's mount read from a depth log; `mine`'s (15-20 mm off) is outside `full`'s, so
+    # its pair runs closed loop in `full` with the camera so mounted, and the composite verdict joins the headline's
+    # (ten episodes, the default: one episode's reading is that episode's own mount, which `full` draws up to its
+    # 10 mm edge, plus the reading's +2 mm; ten episodes' mean sits near the centre, docs/decisions.md 2026-12-24)
+    r = run_cli(*args, "--matched-camera", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "transfer.json").read_text())
+    comp = res["composite"]
+    assert comp["flagged"] == ["mine"] and comp["readings"]["overexposed"]["outside"] == [], comp["readings"]
+    assert {"along the view", "across x", "across y"} <= set(comp["readings"]["mine"]["outside"])
+    assert sorted(p.name for p in (out / "matched").iterdir()) == ["policy__mine.json"]
+    q = next(q for q in comp["predictions"] if q["domain"] == "mine")
+    assert q["metric"] == "matched_camera"
+    assert q["predicted"] == json.loads((out / "matched" / "policy__mine.json").read_text())["success_rate"]
+    assert any(line.startswith("  composite") for line in verdict_lines(res))
     assert (out / "replay" / "policy__mine" / "report.json").stat().st_mtime == rep_mtime
     # scripts/bench_topup.py tops a pair up in the domain the table ran: a domain file by its path (its name is no
     # profile), on the seeds after the pair's own
