@@ -4,6 +4,7 @@
     python scripts/bench_transfer.py --bundles runs/transfer_policies/bundles/* [--episodes 100]
     python scripts/bench_transfer.py --bundles ... --held-out-policies NEW1 NEW2  # the headline on new policies
     python scripts/bench_transfer.py --bundles ... --headline METRIC   # a headline fixed on earlier tables, tested here
+    python scripts/bench_transfer.py --bundles ... --matched-camera    # and the composite with the matched camera
 
 Resumable pair by pair (s2r transfer keeps each finished pair in OUT/pairs/). At the end it prints the table and the
 headline metric's figures (pooled Pearson r, Spearman rho within each policy, MMRV, the leave-one-domain-out
@@ -43,10 +44,14 @@ def main() -> None:
     ap.add_argument("--held-out-policies", nargs="*", default=[], metavar="NAME")
     # a headline fixed in advance, on earlier tables (s2r transfer --headline): the table then tests that choice
     ap.add_argument("--headline", metavar="METRIC")
+    # the composite verdict beside the headline: looks whose depth reads the camera outside full's mounts predicted by
+    # the matched camera (s2r transfer --matched-camera)
+    ap.add_argument("--matched-camera", action="store_true")
     args = ap.parse_args()
     cmd = ["transfer", "--policies", *map(str, args.bundles), "--domains", *args.domains, "--out", str(args.out),
            "--episodes", str(args.episodes), "--log-episodes", str(args.log_episodes)]
     cmd += ["--headline", args.headline] if args.headline else []
+    cmd += ["--matched-camera"] if args.matched_camera else []
     t0 = time.time()
     subprocess.run([sys.executable, "-m", "s2r", *cmd], check=True, cwd=ROOT)
     res = json.loads((args.out / "transfer.json").read_text())
@@ -56,6 +61,8 @@ def main() -> None:
                    metrics={m: {k: v for k, v in s.items()} for m, s in res["metrics"].items()},
                    pairs=[{k: p[k] for k in ("policy", "domain", "success_rate", "episodes", "gap")}
                           for p in res["pairs"]])
+    if res.get("composite"):
+        summary["composite"] = {k: v for k, v in res["composite"].items() if k != "values"}
     if args.held_out_policies:
         summary["held_out_policies"] = held_out_policies(res["pairs"], args.held_out_policies, headline=args.headline)
     write_json(ROOT / "results" / f"transfer_{args.tag}.json", summary)
