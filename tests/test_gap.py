@@ -456,4 +456,8 @@ def test_the_composite_puts_a_flagged_looks_matched_success_on_its_policys_own_l
     assert m[("a", "d4")]["predicted"] == 0.75 and m[("a", "d4")]["within_10"]
     assert m[("a", "d4")]["metric"] == "matched_camera" and not m[("b", "d4")]["within_10"]
     assert a[3]["gap"][PER_POLICY] == 3.0 and COMPOSITE not in a[3]["gap"]  # the table's pairs are left as they were
+    # a policy with no order (every look 1 of 100) keeps its headline values; its matched success still predicts
+    c = [pair("c", d, x, 0.01) for d, x in (("d1", 1.0), ("d2", 1.2), ("d3", 1.1), ("d4", 1.3))]
+    out = composite(a + b + c, preds, {("a", "d4"): 0.75, ("b", "d4"): 0.28, ("c", "d4"): 0.0})
+    assert {r["domain"]: r["value"] for r in out["values"] if r["policy"] == "c"}["d4"] == 1.3
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from s2r.gap.calibration import PER_POLICY, fit, metric_scores
+from s2r.gap.calibration import PER_POLICY, fit, has_order, metric_scores
 
 COMPOSITE = "composite_matched_camera"
 
@@ -24,10 +24,12 @@ def composite(pairs: list[dict], predictions: list[dict], matched: dict, metric:
     values, preds = [], []
     for pol in sorted({p["policy"] for p in pairs}):
         mine = [p for p in pairs if p["policy"] == pol]
-        line = fit([p for p in mine if (pol, p["domain"]) not in matched], metric)
+        # a policy whose successes have no order keeps its headline values: the inverse of its flat line throws a
+        # flagged look far out (Table AH's none clone: 1.49 to 2.01), which moves the pooled r and ranks nothing
+        line = fit([p for p in mine if (pol, p["domain"]) not in matched], metric) if has_order(mine) else None
         for p in mine:
             m = matched.get((pol, p["domain"]))
-            v = p["gap"].get(metric) if m is None else _inverse(line, m)
+            v = p["gap"].get(metric) if m is None or line is None else _inverse(line, m)
             values.append(dict(p, gap={**p["gap"], COMPOSITE: v}))
     for q in predictions:
         m = matched.get((q["policy"], q["domain"]))
@@ -39,9 +41,9 @@ def composite(pairs: list[dict], predictions: list[dict], matched: dict, metric:
                 success_rate=p["success_rate"], value=p["gap"][COMPOSITE]) for p in values], predictions=preds)
 
 
-def _inverse(line: dict | None, success: float) -> float | None:
-    """The gap at which ``line`` (fit: success ~ a + b gap) gives ``success``; None without a line or a slope."""
-    if line is None or not line["slope"]:
+def _inverse(line: dict, success: float) -> float | None:
+    """The gap at which ``line`` (fit: success ~ a + b gap) gives ``success``; None without a slope."""
+    if not line["slope"]:
         return None
     return float((success - line["intercept"]) / line["slope"])
 
