@@ -17,6 +17,7 @@ from s2r.gap.calibration import PER_POLICY, fit, has_order, metric_scores
 
 COMPOSITE = "composite_matched_camera"
 
+
 def composite(pairs: list[dict], predictions: list[dict], matched: dict, metric: str = PER_POLICY) -> dict:
     """The composite of a table whose headline values (``metric``, in each pair's gap) and leave-one-domain-out
     ``predictions`` exist, with ``matched`` {(policy, domain): the matched camera's success} for the flagged pairs.
