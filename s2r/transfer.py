@@ -268,7 +268,7 @@ def run(cfg: TransferConfig) -> dict:
 def mount_flag(cfg: TransferConfig, domain: str, size: int) -> dict:
     """A domain's camera mount as `s2r replay` reads it from a depth log of its first expert episodes, and which of
     its numbers lie outside ``mount_profile``'s camera ranges (kept in mount/DOMAIN.json: read once)."""
-    from s2r.deploy.mount import outside_training, training_bounds
+    from s2r.deploy.mount import outside_training, reading, training_bounds
     from s2r.deploy.replay import ReplayConfig
     from s2r.deploy.replay import run as replay
     from s2r.export import camera_mount_json
@@ -287,11 +287,9 @@ def mount_flag(cfg: TransferConfig, domain: str, size: int) -> dict:
                         tta=False, virtual_loop=False, reaim=False, torch_threads=cfg.torch_threads))
     topics = json.loads((out / dname / "report.json").read_text())["files"][0]["topics"]
     m = next(t for t in topics if t["topic"] == DEPTH_TOPIC)["camera_mount"]
-    reading = None if m.get("tilt_rad") is None else [*m["tilt_rad"], m["along_view_m"],
-                                                      *(m.get("across_view_m") or [None, None])]
+    read = reading(m)
     bounds = training_bounds(camera_mount_json(EnvConfig(profile=cfg.mount_profile)))
-    flag = dict(domain=dname, reading=reading, note=m.get("note"),
-                outside=outside_training(reading, bounds) if reading else [])
+    flag = dict(domain=dname, reading=read, note=m.get("note"), outside=outside_training(read, bounds) if read else [])
     write_json(path, flag)
     return flag
 

@@ -80,7 +80,7 @@ def drawn(domain: str, seeds: range) -> np.ndarray:
 
 
 def check_domain(domain: str, out: Path, episodes: int, seed: int) -> dict:
-    from s2r.deploy.mount import mount_error
+    from s2r.deploy.mount import mount_error, reading
 
     log = out / f"{Path(domain).stem}.mcap"
     if not log.exists():
@@ -88,9 +88,7 @@ def check_domain(domain: str, out: Path, episodes: int, seed: int) -> dict:
                         "--seed", str(seed), "--log-size", "64", "--depth", "--profile", domain], check=True,
                        cwd=ROOT)
     reads = [mount_error(frames, sightings) for frames, sightings in read_log(log)]
-    nan = [float("nan")] * 2
-    est = np.array([r["tilt_rad"] + [r["along_view_m"]] + (r["across_view_m"] or nan) for r in reads
-                    if r["tilt_rad"] is not None])
+    est = np.array([reading(r, np.nan) for r in reads if r["tilt_rad"] is not None])
     err = est - drawn(domain, range(seed, seed + len(reads)))[[r["tilt_rad"] is not None for r in reads]]
     mean, sd = np.nanmean(est, 0), np.nanstd(est, 0)
     return dict(domain=domain, episodes=len(reads), read=len(est),

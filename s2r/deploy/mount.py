@@ -118,12 +118,9 @@ def spread(frames: list[tuple], sightings: list[tuple[int, np.ndarray]], times_n
     """How sure the log's reading is: each episode (frames split where the clock jumps by more than ``gap_ns``) read
     alone, and the readings' standard deviation and standard error (sd / sqrt(episodes)) per number, in the order
     tilt x, tilt y, along the view, across x, across y (None where fewer than two episodes read it)."""
-    rows = []
-    for a, b in episode_spans(times_ns, gap_ns):
-        r = mount_error(frames[a:b], [(k - a, p) for k, p in sightings if a <= k < b])
-        if r["tilt_rad"] is not None:
-            rows.append(r["tilt_rad"] + [r["along_view_m"]] + (r.get("across_view_m") or [np.nan, np.nan]))
-    x = np.array(rows, np.float64).reshape(-1, 5)
+    rows = [reading(mount_error(frames[a:b], [(k - a, p) for k, p in sightings if a <= k < b]), np.nan)
+            for a, b in episode_spans(times_ns, gap_ns)]
+    x = np.array([r for r in rows if r is not None], np.float64).reshape(-1, 5)
     n = np.isfinite(x).sum(0)
     sd = [float(np.nanstd(x[:, j], ddof=1)) if n[j] > 1 else None for j in range(5)]
     return dict(episodes_read=int(len(x)), sd=sd,
@@ -176,6 +173,14 @@ def mount_error(frames: list[tuple], sightings: list[tuple[int, np.ndarray]] | N
 
 READ = ("tilt x", "tilt y", "along the view", "across x", "across y")
 """the numbers of a mount reading, in order (mount_error's tilt_rad, along_view_m, across_view_m)"""
+
+
+def reading(m: dict, unread=None) -> list | None:
+    """A mount_error result as its numbers in READ's order, ``unread`` where the move across was not read; None
+    where the plane was not read either."""
+    if m.get("tilt_rad") is None:
+        return None
+    return [*m["tilt_rad"], m["along_view_m"], *(m.get("across_view_m") or [unread, unread])]
 
 
 def training_bounds(camera_mount: dict) -> list[tuple[float, float]]:

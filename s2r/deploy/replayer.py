@@ -574,7 +574,12 @@ def _caution_object(rep: dict) -> None:
     why = (f"the log's gripper held an object of about {obj['edge_m'] * 1000:.0f} mm, outside the "
            f"{lo * 1000:g}-{hi * 1000:g} mm dice this policy was trained on: the misses are counted with the training "
            "dice's tolerance, so trust the level less (a smaller object needs more precision than they ask)")
-    pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
+    _add(pred, "caution", why)
+
+
+def _add(pred: dict, key: str, why: str) -> None:
+    """``why`` appended to a prediction's caution or note (after what it already says)."""
+    pred[key] = f"{pred[key]}; {why}" if pred.get(key) else why
 
 
 def _flag_mount(topics: list[dict], trained: dict | None) -> None:
@@ -583,15 +588,14 @@ def _flag_mount(topics: list[dict], trained: dict | None) -> None:
     file's colour topics carries a caution that points to the matched camera: the offline scores misjudge such a
     camera (checks AA-AC), the matched camera predicted it within 10 points on 22 of 24 single mounts (AF, AG) and on
     the flagged looks of Table AH (docs/decisions.md, 2026-12-24)."""
-    from .mount import outside_training, training_bounds
+    from .mount import outside_training, reading, training_bounds
 
     off = []
     for t in topics:
         m = t.get("camera_mount") or {}
-        if m.get("tilt_rad") is None or trained is None:
+        if reading(m) is None or trained is None:
             continue
-        reading = [*m["tilt_rad"], m["along_view_m"], *(m.get("across_view_m") or [None, None])]
-        m["outside_training"] = outside_training(reading, training_bounds(trained))
+        m["outside_training"] = outside_training(reading(m), training_bounds(trained))
         off += m["outside_training"]
     if not off:
         return
@@ -601,7 +605,7 @@ def _flag_mount(topics: list[dict], trained: dict | None) -> None:
     for t in topics:
         pred = t.get("prediction")
         if pred is not None:
-            pred["caution"] = f"{pred['caution']}; {why}" if pred.get("caution") else why
+            _add(pred, "caution", why)
 
 
 def _refuse_camera(rep: dict) -> None:
@@ -621,7 +625,7 @@ def _refuse_camera(rep: dict) -> None:
     if pred.get("predicted_success") is not None:
         rep["prediction"] = dict(predicted_success=None, note=why, unvalidated=pred)
     else:
-        pred["note"] = f"{pred['note']}; {why}" if pred.get("note") else why
+        _add(pred, "note", why)
 
 
 def _calibration_note(st: TopicSettings, intr: Optional[dict]) -> str:
