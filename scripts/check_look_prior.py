@@ -1,0 +1,89 @@
+"""Post hoc, from committed tables only: is the headline's misorder within a policy noise, or a property of the look
+and of the recipe the policy was trained by? For each clone of a table, the looks are ranked three ways against its
+measured successes: by its own headline value (the phase mix of its table's share, its own line fitted in-sample),
+by the mean success of the same recipe's clones of the *other* tables on each look (the recipe's prior: no gap at
+all), and by its own line plus those clones' mean residual on each look (the offset a recipe's other seeds would
+lend). Nothing is simulated; writes results/look_prior_<tag>.json.
+
+    python scripts/check_look_prior.py --tag 2026-12-24_posthoc
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import spearmanr
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from s2r.gap.calibration import add_derived, mix_name  # noqa: E402
+from s2r.io import write_json  # noqa: E402
+from provenance import git_commit  # noqa: E402
+
+TABLES = ("transfer_2026-12-22_w20", "transfer_2026-12-22_x21", "transfer_2026-12-23_y22", "transfer_2026-12-23_z23",
+          "transfer_2026-12-24_ah", "transfer_2026-12-24_ai")
+"""the 18-look tables under the per-policy headline, one summary each (2026-12-22_y22 is Y's first reading)"""
+
+
+def clones(table: str) -> dict:
+    """{policy: {recipe, domains, success, fit}} of one committed table; the shipped bundle (the same policy on
+    every table) and clones with no order are left out."""
+    d = json.loads((ROOT / "results" / f"{table}.json").read_text())
+    out = {}
+    for policy, k in d["headline"]["mix_per_policy"].items():
+        rho = d["headline"]["spearman_within"].get(policy)
+        if policy == "gen3_grasp_dice" or rho is None:
+            continue
+        rows = sorted((p for p in d["pairs"] if p["policy"] == policy), key=lambda p: p["domain"])
+        x = np.array([add_derived(dict(p["gap"]))[mix_name(k)] for p in rows])
+        y = np.array([p["success_rate"] for p in rows])
+        out[policy] = dict(recipe=re.sub(r"_s\d+$", "", policy), domains=[p["domain"] for p in rows], success=y,
+                           fit=np.polyval(np.polyfit(x, y, 1), x))
+    return out
+
+
+def rho(pred: np.ndarray, y: np.ndarray) -> float:
+    return float(spearmanr(pred, y)[0])
+
+
+def rows(tables: dict) -> list[dict]:
+    out = []
+    for table, cl in tables.items():
+        for policy, c in cl.items():
+            sib = [s for t, other in tables.items() if t != table for s in other.values()
+                   if s["recipe"] == c["recipe"] and s["domains"] == c["domains"]]
+            prior = np.mean([s["success"] for s in sib], axis=0)
+            offset = np.mean([s["success"] - s["fit"] for s in sib], axis=0)
+            out.append(dict(table=table, policy=policy, siblings=len(sib), score=rho(c["fit"], c["success"]),
+                            prior=rho(prior, c["success"]), score_plus_offset=rho(c["fit"] + offset, c["success"]),
+                            offset_points={d: round(100 * float(o), 1) for d, o in zip(c["domains"], offset)}))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tables", nargs="*", default=list(TABLES))
+    ap.add_argument("--tag", default=time.strftime("%Y-%m-%d") + "_posthoc")
+    args = ap.parse_args()
+    res = rows({t: clones(t) for t in args.tables})
+    print("table                     policy              rho of each ranking with the measured successes (the bar: >= +0.8)")
+    print("                                              score   recipe prior   score + offset")
+    for r in res:
+        print(f"{r['table'][9:]:<25} {r['policy']:<19} {r['score']:+.2f}   {r['prior']:+.2f}          "
+              f"{r['score_plus_offset']:+.2f}")
+    at_bar = {k: sum(r[k] >= 0.8 for r in res) for k in ("score", "prior", "score_plus_offset")}
+    print(f"at the bar (>= 0.8) of {len(res)}: {at_bar}")
+    write_json(ROOT / "results" / f"look_prior_{args.tag}.json", dict(
+        command="python scripts/check_look_prior.py " + " ".join(sys.argv[1:]), commit=git_commit(),
+        date=time.strftime("%Y-%m-%d"), tables=args.tables, at_bar=at_bar, rows=res))
+
+
+if __name__ == "__main__":
+    main()
