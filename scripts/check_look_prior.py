@@ -67,12 +67,26 @@ def rows(tables: dict) -> list[dict]:
     return out
 
 
+def recipe_offsets(tables: dict) -> dict:
+    """{recipe: {domain: [mean, sd] of its clones' residuals in points}}: where the headline errs the same way on
+    every seed."""
+    out = {}
+    for recipe in sorted({c["recipe"] for cl in tables.values() for c in cl.values()}):
+        cs = [c for cl in tables.values() for c in cl.values() if c["recipe"] == recipe]
+        r = 100 * np.array([c["success"] - c["fit"] for c in cs])
+        sd = r.std(0, ddof=1) if len(cs) > 1 else np.full(r.shape[1], np.nan)
+        out[recipe] = dict(clones=len(cs), points={d: [round(float(m), 1), round(float(s), 1)]
+                                                   for d, m, s in zip(cs[0]["domains"], r.mean(0), sd)})
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tables", nargs="*", default=list(TABLES))
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d") + "_posthoc")
     args = ap.parse_args()
-    res = rows({t: clones(t) for t in args.tables})
+    tables = {t: clones(t) for t in args.tables}
+    res = rows(tables)
     print("table                     policy              rho of each ranking with the measured successes (the bar: >= +0.8)")
     print("                                              score   recipe prior   score + offset")
     for r in res:
@@ -82,7 +96,8 @@ def main() -> None:
     print(f"at the bar (>= 0.8) of {len(res)}: {at_bar}")
     write_json(ROOT / "results" / f"look_prior_{args.tag}.json", dict(
         command="python scripts/check_look_prior.py " + " ".join(sys.argv[1:]), commit=git_commit(),
-        date=time.strftime("%Y-%m-%d"), tables=args.tables, at_bar=at_bar, rows=res))
+        date=time.strftime("%Y-%m-%d"), tables=args.tables, at_bar=at_bar, rows=res,
+        recipe_offsets=recipe_offsets(tables)))
 
 
 if __name__ == "__main__":
