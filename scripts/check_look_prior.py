@@ -23,7 +23,7 @@ from scipy.stats import spearmanr
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from s2r.gap.calibration import add_derived, mix_name  # noqa: E402
+from s2r.gap.calibration import PHASE_MIX, add_derived, mix_name  # noqa: E402
 from s2r.io import write_json  # noqa: E402
 from provenance import git_commit  # noqa: E402
 
@@ -33,19 +33,19 @@ TABLES = ("transfer_2026-12-22_w20", "transfer_2026-12-22_x21", "transfer_2026-1
 
 
 def clones(table: str) -> dict:
-    """{policy: {recipe, domains, success, fit}} of one committed table; the shipped bundle (the same policy on
+    """{policy: {recipe, domains, success, fit, family (each share's rho, in-sample)}} of one committed table; the shipped bundle (the same policy on
     every table) and clones with no order are left out."""
     d = json.loads((ROOT / "results" / f"{table}.json").read_text())
     out = {}
     for policy, k in d["headline"]["mix_per_policy"].items():
-        rho = d["headline"]["spearman_within"].get(policy)
-        if policy == "gen3_grasp_dice" or rho is None:
+        if policy == "gen3_grasp_dice" or d["headline"]["spearman_within"].get(policy) is None:
             continue
         rows = sorted((p for p in d["pairs"] if p["policy"] == policy), key=lambda p: p["domain"])
-        x = np.array([add_derived(dict(p["gap"]))[mix_name(k)] for p in rows])
+        mixes = np.array([[add_derived(dict(p["gap"]))[mix_name(j)] for p in rows] for j in PHASE_MIX])
         y = np.array([p["success_rate"] for p in rows])
         out[policy] = dict(recipe=re.sub(r"_s\d+$", "", policy), domains=[p["domain"] for p in rows], success=y,
-                           fit=np.polyval(np.polyfit(x, y, 1), x))
+                           fit=np.polyval(np.polyfit(mixes[k], y, 1), mixes[k]),
+                           family=[-rho(m, y) for m in mixes])  # a mix is a miss: minus its rho
     return out
 
 
@@ -63,6 +63,7 @@ def rows(tables: dict) -> list[dict]:
             offset = np.mean([s["success"] - s["fit"] for s in sib], axis=0)
             out.append(dict(table=table, policy=policy, siblings=len(sib), score=rho(c["fit"], c["success"]),
                             prior=rho(prior, c["success"]), score_plus_offset=rho(c["fit"] + offset, c["success"]),
+                            family_best=max(c["family"]), family_best_k=int(np.argmax(c["family"])),
                             offset_points={d: round(100 * float(o), 1) for d, o in zip(c["domains"], offset)}))
     return out
 
@@ -88,10 +89,10 @@ def main() -> None:
     tables = {t: clones(t) for t in args.tables}
     res = rows(tables)
     print("table                     policy              rho of each ranking with the measured successes (the bar: >= +0.8)")
-    print("                                              score   recipe prior   score + offset")
+    print("                                              score   recipe prior   score + offset   best share")
     for r in res:
         print(f"{r['table'][9:]:<25} {r['policy']:<19} {r['score']:+.2f}   {r['prior']:+.2f}          "
-              f"{r['score_plus_offset']:+.2f}")
+              f"{r['score_plus_offset']:+.2f}            {r['family_best']:+.2f}")
     at_bar = {k: sum(r[k] >= 0.8 for r in res) for k in ("score", "prior", "score_plus_offset")}
     print(f"at the bar (>= 0.8) of {len(res)}: {at_bar}")
     write_json(ROOT / "results" / f"look_prior_{args.tag}.json", dict(
