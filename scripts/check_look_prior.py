@@ -1,9 +1,10 @@
 """Post hoc, from committed tables only: is the headline's misorder within a policy noise, or a property of the look
 and of the recipe the policy was trained by? For each clone of a table, the looks are ranked three ways against its
-measured successes: by its own headline value (the phase mix of its table's share, its own line fitted in-sample),
-by the mean success of the same recipe's clones of the *other* tables on each look (the recipe's prior: no gap at
-all), and by its own line plus those clones' mean residual on each look (the offset a recipe's other seeds would
-lend). Nothing is simulated; writes results/look_prior_<tag>.json.
+measured successes: by its own headline value as a predicted success (the phase mix of its table's share, its own
+line fitted in-sample; beside it ``family_best``, the best any share ranks it in hindsight), by the mean success of
+the same recipe's clones of the *other* tables on each look (the recipe's prior: no gap at all), and by its own line
+plus those clones' mean residual on each look (the offset a recipe's other seeds would lend). Nothing is simulated;
+writes results/look_prior_<tag>.json.
 
     python scripts/check_look_prior.py --tag 2026-12-24_posthoc
 """
@@ -33,9 +34,14 @@ TABLES = ("transfer_2026-12-22_w20", "transfer_2026-12-22_x21", "transfer_2026-1
 
 
 def clones(table: str) -> dict:
-    """{policy: {recipe, domains, success, fit, family (each share's rho, in-sample)}} of one committed table; the shipped bundle (the same policy on
-    every table) and clones with no order are left out."""
-    d = json.loads((ROOT / "results" / f"{table}.json").read_text())
+    """{policy: {recipe, domains, success, fit, family (each share's rho, in-sample)}} of one committed table; the
+    shipped bundle (the same policy on every table) and clones with no order are left out."""
+    path = ROOT / "results" / f"{table}.json"
+    if not path.exists():
+        print(f"check_look_prior: {path}: no such table; name one of results/transfer_*.json without its .json",
+              file=sys.stderr)
+        raise SystemExit(2)
+    d = json.loads(path.read_text())
     out = {}
     for policy, k in d["headline"]["mix_per_policy"].items():
         if policy == "gen3_grasp_dice" or d["headline"]["spearman_within"].get(policy) is None:
@@ -88,7 +94,8 @@ def main() -> None:
     args = ap.parse_args()
     tables = {t: clones(t) for t in args.tables}
     res = rows(tables)
-    print("table                     policy              rho of each ranking with the measured successes (the bar: >= +0.8)")
+    print("table                     policy              rho of each ranking with the measured successes "
+          "(the bar: >= +0.8)")
     print("                                              score   recipe prior   score + offset   best share")
     for r in res:
         print(f"{r['table'][9:]:<25} {r['policy']:<19} {r['score']:+.2f}   {r['prior']:+.2f}          "
