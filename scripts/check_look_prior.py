@@ -74,6 +74,27 @@ def rows(tables: dict) -> list[dict]:
     return out
 
 
+def single_siblings(tables: dict) -> dict:
+    """The same two rankings from one sibling at a time (every ordered pair of a recipe's clones on two tables): what
+    one measured clone of a recipe says about another; and the share of the pairs' looks within 10 points with
+    and without its residual."""
+    cs = [(t, c) for t, cl in tables.items() for c in cl.values()]
+    prior, offset, hit, own = [], [], [], []
+    for t, c in cs:
+        for u, s in cs:
+            if u == t or s["recipe"] != c["recipe"] or s["domains"] != c["domains"]:
+                continue
+            pred = c["fit"] + s["success"] - s["fit"]
+            prior.append(rho(s["success"], c["success"]))
+            offset.append(rho(pred, c["success"]))
+            hit.append(np.mean(np.abs(pred - c["success"]) <= 0.1))
+            own.append(np.mean(np.abs(c["fit"] - c["success"]) <= 0.1))
+    prior, offset = np.array(prior), np.array(offset)
+    return dict(pairs=len(prior), prior_at_bar=float(np.mean(prior >= 0.8)), prior_median=float(np.median(prior)),
+                offset_at_bar=float(np.mean(offset >= 0.8)), offset_median=float(np.median(offset)),
+                within_10_with_offset=float(np.mean(hit)), within_10_own_line=float(np.mean(own)))
+
+
 def recipe_offsets(tables: dict) -> dict:
     """{recipe: {domain: [mean, sd] of its clones' residuals in points}}: where the headline errs the same way on
     every seed."""
@@ -102,9 +123,14 @@ def main() -> None:
               f"{r['score_plus_offset']:+.2f}            {r['family_best']:+.2f}")
     at_bar = {k: sum(r[k] >= 0.8 for r in res) for k in ("score", "prior", "score_plus_offset")}
     print(f"at the bar (>= 0.8) of {len(res)}: {at_bar}")
+    one = single_siblings(tables)
+    print(f"one sibling at a time ({one['pairs']} pairs of clones): its successes at the bar for "
+          f"{one['prior_at_bar']:.0%} (median {one['prior_median']:+.2f}), the headline plus its residuals for "
+          f"{one['offset_at_bar']:.0%} (median {one['offset_median']:+.2f}); within 10 points (in-sample lines) "
+          f"{one['within_10_with_offset']:.1%} with its residuals, {one['within_10_own_line']:.1%} without")
     write_json(ROOT / "results" / f"look_prior_{args.tag}.json", dict(
         command="python scripts/check_look_prior.py " + " ".join(sys.argv[1:]), commit=git_commit(),
-        date=time.strftime("%Y-%m-%d"), tables=args.tables, at_bar=at_bar, rows=res,
+        date=time.strftime("%Y-%m-%d"), tables=args.tables, at_bar=at_bar, single_sibling=one, rows=res,
         recipe_offsets=recipe_offsets(tables)))
 
 
