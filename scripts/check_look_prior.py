@@ -6,7 +6,7 @@ the same recipe's clones of the *other* tables on each look (the recipe's prior:
 plus those clones' mean residual on each look (the offset a recipe's other seeds would lend). Nothing is simulated;
 writes results/look_prior_<tag>.json.
 
-    python scripts/check_look_prior.py --tag 2026-12-24_posthoc
+    python scripts/check_look_prior.py --tag 2026-12-24_posthoc   # [--tables NAME|PATH.json ...] [--out PATH]
 """
 
 from __future__ import annotations
@@ -36,10 +36,10 @@ TABLES = ("transfer_2026-12-22_w20", "transfer_2026-12-22_x21", "transfer_2026-1
 def clones(table: str) -> dict:
     """{policy: {recipe, domains, success, fit, family (each share's rho, in-sample)}} of one committed table; the
     shipped bundle (the same policy on every table) and clones with no order are left out."""
-    path = ROOT / "results" / f"{table}.json"
+    path = Path(table) if table.endswith(".json") else ROOT / "results" / f"{table}.json"
     if not path.exists():
-        print(f"check_look_prior: {path}: no such table; name one of results/transfer_*.json without its .json",
-              file=sys.stderr)
+        print(f"check_look_prior: {path}: no such table; name one of results/transfer_*.json without its .json, "
+              "or give a table's path", file=sys.stderr)
         raise SystemExit(2)
     d = json.loads(path.read_text())
     out = {}
@@ -110,17 +110,19 @@ def recipe_offsets(tables: dict) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tables", nargs="*", default=list(TABLES))
+    ap.add_argument("--tables", nargs="*", default=list(TABLES),
+                    help="committed tables by name (results/NAME.json), or paths to tables ending in .json")
     ap.add_argument("--tag", default=time.strftime("%Y-%m-%d") + "_posthoc")
+    ap.add_argument("--out", type=Path, help="write the results here (default: results/look_prior_<tag>.json)")
     args = ap.parse_args()
-    tables = {t: clones(t) for t in args.tables}
+    tables = {Path(t).stem: clones(t) for t in args.tables}
     res = rows(tables)
     print("table                     policy              rho of each ranking with the measured successes "
           "(the bar: >= +0.8)")
     print("                                              score   recipe prior   score + offset   best share")
     for r in res:
-        print(f"{r['table'][9:]:<25} {r['policy']:<19} {r['score']:+.2f}   {r['prior']:+.2f}          "
-              f"{r['score_plus_offset']:+.2f}            {r['family_best']:+.2f}")
+        print(f"{r['table'].removeprefix('transfer_'):<25} {r['policy']:<19} {r['score']:+.2f}   "
+              f"{r['prior']:+.2f}          {r['score_plus_offset']:+.2f}            {r['family_best']:+.2f}")
     at_bar = {k: sum(r[k] >= 0.8 for r in res) for k in ("score", "prior", "score_plus_offset")}
     print(f"at the bar (>= 0.8) of {len(res)}: {at_bar}")
     one = single_siblings(tables)
@@ -128,7 +130,7 @@ def main() -> None:
           f"{one['prior_at_bar']:.0%} (median {one['prior_median']:+.2f}), the headline plus its residuals for "
           f"{one['offset_at_bar']:.0%} (median {one['offset_median']:+.2f}); within 10 points (in-sample lines) "
           f"{one['within_10_with_offset']:.1%} with its residuals, {one['within_10_own_line']:.1%} without")
-    write_json(ROOT / "results" / f"look_prior_{args.tag}.json", dict(
+    write_json(args.out or ROOT / "results" / f"look_prior_{args.tag}.json", dict(
         command="python scripts/check_look_prior.py " + " ".join(sys.argv[1:]), commit=git_commit(),
         date=time.strftime("%Y-%m-%d"), tables=args.tables, at_bar=at_bar, single_sibling=one, rows=res,
         recipe_offsets=recipe_offsets(tables)))

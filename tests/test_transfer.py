@@ -488,3 +488,40 @@ def test_rank_learned_holds_each_table_out_and_never_trains_a_bundle_on_its_own_
     assert w["features"] == ["miss_fraction"] and w["weights"][0] < 0  # more misses, less success
     run(f"B={tables['B']}", "--apply", str(tmp_path / "w.json"), "--json", str(tmp_path / "applied.json"))
     assert json.loads((tmp_path / "applied.json").read_text())["tables"]["B"]["q"]["learned"] == pytest.approx(1.0)
+
+
+def test_check_look_prior_lends_a_recipes_order_from_its_other_tables_worked_by_hand(tmp_path):
+    """scripts/check_look_prior.py on three tables worked out here: every clone of recipe r succeeds in the same
+    order, and the score puts look d2 first on each (the look's own cost): the headline ranks each clone at rho 0.7
+    (1 - 6 * 6 / 120), the siblings' successes at +1, and the headline plus the siblings'
+    residuals at +1; the shipped bundle and a clone with no order are left out; a missing table is one line, exit
+    2."""
+    import subprocess
+
+    success = [0.9, 0.7, 0.5, 0.3, 0.1]
+    misses = [0.3, 0.5, 0.1, 0.7, 0.9]  # d2 scored the easiest
+    gap = lambda m: dict(late_tta_graded_pad_miss=m, early_tta_graded_pad_miss=m, tta_premature_close_fraction=0.0)
+    paths = []
+    for seed in (1, 2, 3):
+        pols = {f"r_s{seed}": success, "gen3_grasp_dice": success, f"flat_s{seed}": [0.0] * 5}
+        pairs = [dict(policy=p, domain=f"d{i}", success_rate=ss[i], episodes=100, gap=gap(misses[i]))
+                 for p, ss in pols.items() for i in range(5)]
+        head = dict(mix_per_policy={p: 2 for p in pols},
+                    spearman_within={f"r_s{seed}": -0.9, "gen3_grasp_dice": -0.9, f"flat_s{seed}": None})
+        paths.append(tmp_path / f"t{seed}.json")
+        paths[-1].write_text(json.dumps(dict(pairs=pairs, headline=head)))
+    script = str(ROOT / "scripts" / "check_look_prior.py")
+    r = subprocess.run([sys.executable, script, "--tables", *map(str, paths), "--out", str(tmp_path / "out.json")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "out.json").read_text())
+    assert [row["policy"] for row in res["rows"]] == ["r_s1", "r_s2", "r_s3"]  # shipped and flat left out
+    for row in res["rows"]:
+        assert row["siblings"] == 2 and row["score"] == pytest.approx(0.7)
+        assert row["prior"] == pytest.approx(1.0) and row["score_plus_offset"] == pytest.approx(1.0)
+    assert res["at_bar"] == dict(score=0, prior=3, score_plus_offset=3)
+    assert res["single_sibling"]["pairs"] == 6 and res["single_sibling"]["prior_at_bar"] == 1.0
+    r = subprocess.run([sys.executable, script, "--tables", str(tmp_path / "nosuch.json")], capture_output=True,
+                       text=True, timeout=120)
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "nosuch.json" in lines[0], r.stderr
