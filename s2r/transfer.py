@@ -368,8 +368,8 @@ def verdict_lines(result: dict) -> list[str]:
                      f"{_fmt(c.get('within_10'), '.0%')}")
     if result.get("composite"):
         c = result["composite"]
-        lines.append(f"  composite (looks whose depth reads the camera outside {c['mount_profile']}'s mounts predicted by "
-                     f"the matched camera: {c['flagged'] or 'none'}): Pearson r {c['pearson']}, Spearman within "
+        lines.append(f"  composite (looks whose depth reads the camera outside {c['mount_profile']}'s mounts predicted "
+                     f"by the matched camera: {c['flagged'] or 'none'}): Pearson r {c['pearson']}, Spearman within "
                      f"{c['spearman_within']}, MMRV {c['mmrv']}, within 10 points {c['lodo_within_10']}")
     for m, s in result["metrics"].items():
         lines.append(f"  {m:<16} Pearson {s['pearson']}, MMRV {s['mmrv']} / {s['mmrv_pooled']} pooled, Spearman "

@@ -59,12 +59,17 @@ def rho(pred: np.ndarray, y: np.ndarray) -> float:
     return float(spearmanr(pred, y)[0])
 
 
+def siblings(tables: dict, table: str, c: dict) -> list[dict]:
+    """The clones of ``c``'s recipe on the other tables (on the same looks)."""
+    return [s for t, other in tables.items() if t != table for s in other.values()
+            if s["recipe"] == c["recipe"] and s["domains"] == c["domains"]]
+
+
 def rows(tables: dict) -> list[dict]:
     out = []
     for table, cl in tables.items():
         for policy, c in cl.items():
-            sib = [s for t, other in tables.items() if t != table for s in other.values()
-                   if s["recipe"] == c["recipe"] and s["domains"] == c["domains"]]
+            sib = siblings(tables, table, c)
             prior = np.mean([s["success"] for s in sib], axis=0)
             offset = np.mean([s["success"] - s["fit"] for s in sib], axis=0)
             out.append(dict(table=table, policy=policy, siblings=len(sib), score=rho(c["fit"], c["success"]),
@@ -78,17 +83,15 @@ def single_siblings(tables: dict) -> dict:
     """The same two rankings from one sibling at a time (every ordered pair of a recipe's clones on two tables): what
     one measured clone of a recipe says about another; and the share of the pairs' looks within 10 points with
     and without its residual."""
-    cs = [(t, c) for t, cl in tables.items() for c in cl.values()]
     prior, offset, hit, own = [], [], [], []
-    for t, c in cs:
-        for u, s in cs:
-            if u == t or s["recipe"] != c["recipe"] or s["domains"] != c["domains"]:
-                continue
-            pred = c["fit"] + s["success"] - s["fit"]
-            prior.append(rho(s["success"], c["success"]))
-            offset.append(rho(pred, c["success"]))
-            hit.append(np.mean(np.abs(pred - c["success"]) <= 0.1))
-            own.append(np.mean(np.abs(c["fit"] - c["success"]) <= 0.1))
+    for t, cl in tables.items():
+        for c in cl.values():
+            for s in siblings(tables, t, c):
+                pred = c["fit"] + s["success"] - s["fit"]
+                prior.append(rho(s["success"], c["success"]))
+                offset.append(rho(pred, c["success"]))
+                hit.append(np.mean(np.abs(pred - c["success"]) <= 0.1))
+                own.append(np.mean(np.abs(c["fit"] - c["success"]) <= 0.1))
     prior, offset = np.array(prior), np.array(offset)
     return dict(pairs=len(prior), prior_at_bar=float(np.mean(prior >= 0.8)), prior_median=float(np.median(prior)),
                 offset_at_bar=float(np.mean(offset >= 0.8)), offset_median=float(np.median(offset)),

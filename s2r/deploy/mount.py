@@ -195,4 +195,3 @@ def outside_training(reading, bounds: list[tuple[float, float]]) -> list[str]:
     ``bounds`` (training_bounds): empty where the camera reads as a mount training drew. An unread number (None) is
     not judged."""
     return [n for n, v, (lo, hi) in zip(READ, reading, bounds) if v is not None and not lo <= float(v) <= hi]
-

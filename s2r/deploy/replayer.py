@@ -593,9 +593,10 @@ def _flag_mount(topics: list[dict], trained: dict | None) -> None:
     off = []
     for t in topics:
         m = t.get("camera_mount") or {}
-        if reading(m) is None or trained is None:
+        read = reading(m)
+        if read is None or trained is None:
             continue
-        m["outside_training"] = outside_training(reading(m), training_bounds(trained))
+        m["outside_training"] = outside_training(read, training_bounds(trained))
         off += m["outside_training"]
     if not off:
         return
