@@ -39,6 +39,6 @@ if ! render_ok; then
   fi
 fi
 cv2_ok || { apt-get update -q; apt-get install -y -q libgl1 libglib2.0-0; }
-render_ok || { echo "setup: SAPIEN still finds no rendering device after installing Mesa; see README 'Rendering on the CPU'" >&2; exit 1; }
+render_ok || { echo "setup: SAPIEN still finds no rendering device after installing Mesa; see README, 'What make setup installs'" >&2; exit 1; }
 cv2_ok || { echo "setup: cv2 still fails to import" >&2; exit 1; }
 echo "setup: system ready: $("$PY" -c 'import sapien; print(sapien.render.get_device_summary().splitlines()[0])')"
