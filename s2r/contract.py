@@ -289,6 +289,31 @@ def state_vector(qpos: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
     return out[0] if np.ndim(qpos) == 1 else out
 
 
+def euler_xyz_matrix(angles) -> np.ndarray:
+    """XYZ Euler angles (rad) -> the rotation R = Rx @ Ry @ Rz, the convention of ManiSkill's end-effector
+    controllers (its euler_angles_to_matrix(..., "XYZ"))."""
+    turns = []
+    for axis, a in enumerate(np.asarray(angles, np.float64)):
+        c, s = np.cos(a), np.sin(a)
+        i, j = ((1, 2), (2, 0), (0, 1))[axis]  # cyclic, so that every turn is right-handed
+        m = np.eye(3)
+        m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
+        turns.append(m)
+    return turns[0] @ turns[1] @ turns[2]
+
+
+def target_pose(tcp_pose, action, control_mode: str = WAYPOINT_MODE) -> np.ndarray:
+    """Where one action in controller units (policy.pt's forward) sends the tcp: x y z qw qx qy qz in the base
+    frame (w >= 0). As the controller reads it: the translation added in the base frame, the rotation turned in the
+    root-aligned frame at the tcp (R_target = R_delta @ R_tcp), each clipped as the controller clips it (the
+    rotation by its norm). A robot's Cartesian controller tracks this pose for one decision period."""
+    tcp, a = np.asarray(tcp_pose, np.float64), np.asarray(action, np.float64)
+    pos, rot = EE_BOUNDS[control_mode]
+    a_pos, a_rot = normalize_ee_delta(a[None, :3], a[None, 3:6], control_mode)
+    r = euler_xyz_matrix(a_rot[0] * ROT_SIGN * rot) @ quat_matrix(tcp[3:7])[0]
+    return np.concatenate([tcp[:3] + a_pos[0] * pos, _quat_wxyz(r)])
+
+
 def action_json(control_mode: str, decision_period_s: float) -> dict:
     scale = action_scale(control_mode)
     return {
@@ -303,7 +328,7 @@ def action_json(control_mode: str, decision_period_s: float) -> dict:
     }
 
 
-__all__ = ["ACTION", "CAMERA", "CAMERA_MOUNT", "DICE_EDGE_M", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "HOLDING_OPENING_M", "JOINTS",
-           "JOINT_ALIASES", "Layout", "PAD_SQUEEZE_M", "PRIV", "REACH", "STATE", "TCP_FLOOR", "action_json",
-           "action_scale", "camera_matrix", "camera_poses", "normalize_ee_delta", "quat_matrix", "state_vector",
-           "tcp_pose", "tcp_transforms", "workspace_json"]
+__all__ = ["ACTION", "CAMERA", "CAMERA_MOUNT", "DICE_EDGE_M", "EE_BOUNDS", "FLOOR_Z", "GRIPPER", "HOLDING_OPENING_M",
+           "JOINTS", "JOINT_ALIASES", "Layout", "PAD_SQUEEZE_M", "PRIV", "REACH", "STATE", "TCP_FLOOR", "action_json",
+           "action_scale", "camera_matrix", "camera_poses", "euler_xyz_matrix", "normalize_ee_delta", "quat_matrix",
+           "state_vector", "target_pose", "tcp_pose", "tcp_transforms", "workspace_json"]

@@ -106,7 +106,7 @@ def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
                 if step == cfg.env.max_episode_steps:
                     break
                 if policy is not None:
-                    a_ctrl = act_as_replay(policy, jpg, K, q, cfg.log_size)
+                    a_ctrl = act_as_replay(onboard(policy, K, cfg.log_size), jpg, q)
                     action = a_ctrl / scale
                 else:
                     action = expert.act()[0].cpu().numpy()
@@ -166,16 +166,18 @@ def write_depth(w, sch: dict, t_ns: int, depth, K, cfg: RecordConfig) -> None:
         "step": 2 * mm.shape[1], "data": mm.tobytes()}, log_time=t_ns, publish_time=t_ns)
 
 
-def act_as_replay(policy, jpg: bytes, K: np.ndarray, q: np.ndarray, size: int) -> np.ndarray:
-    """The bundle's action (controller units) on a logged frame, through the replay's own path: the JPEG as
-    written, decoded and adapted by s2r.deploy, the state from the logged joint angles and the contract's
-    forward kinematics. `s2r replay` of the log then reproduces these actions."""
-    from s2r.deploy.adapt import adapt, plan_crop
-    from s2r.deploy.decode import decode_compressed
+def onboard(policy, K: np.ndarray, size: int):
+    """The bundle as a robot runs it (s2r.deploy.Onboard), with the logged CameraInfo's intrinsics: this
+    episode's camera (its field of view is randomized per episode)."""
+    from s2r.deploy import Onboard
 
-    image = policy.meta["observation"]["image"]
-    intr = dict(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]), width=size, height=size)
-    plan = plan_crop(size, size, image, intr)
-    frame = adapt(decode_compressed({"format": JPEG_FORMAT, "data": jpg}, plan.reduce), plan, image["height"])
-    state = contract.state_vector(q, contract.tcp_pose(q[:len(contract.ARM_JOINTS)]))
-    return policy.act(frame, state)[0]
+    return Onboard(policy, dict(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+                                width=size, height=size))
+
+
+def act_as_replay(runner, jpg: bytes, q: np.ndarray) -> np.ndarray:
+    """The bundle's action (controller units) on a logged frame, through the path a robot runs it by
+    (s2r.deploy.Onboard, the replay's own decoder, adapter and joint matching): the JPEG as written, the state from
+    the logged joint angles and the contract's forward kinematics. `s2r replay` of the log then reproduces these
+    actions."""
+    return runner.step({"format": JPEG_FORMAT, "data": jpg}, contract.JOINTS, q).action

@@ -162,6 +162,7 @@ def test_import_linter_graph_holds_tasks_and_randomizers():
 
 def test_demos_default_to_the_recipe_episode_length(tmp_path):
     """`s2r demos` records the training recipe's episodes (12 decisions) by default, the expert succeeding."""
+    import s2r.tasks  # noqa: F401  (registers GraspDice-v1, whichever test this worker ran before)
     from s2r.config import EnvConfig
 
     r = run_cli("demos", "--out", str(tmp_path / "d"), "--episodes", "20", "--seed", "300", timeout=900)
@@ -209,4 +210,27 @@ def test_the_contracts_forward_kinematics_is_the_simulators_tcp_pose():
         cam = u.agent.camera_link.pose
         assert np.allclose(centre[0], cam.p[0].numpy(), atol=2e-5)
         assert np.allclose(rot[0], contract.quat_matrix(cam.q[0].numpy())[0], atol=2e-5)
+    env.close()
+
+
+def test_the_tcp_target_of_an_action_is_the_one_the_simulators_controller_tracks():
+    """A robot turns the policy's action into a Cartesian target with contract.target_pose (numpy): the very pose
+    ManiSkill's waypoint controller solves its IK for, from the tcp pose the robot computes itself, for
+    translations and rotations inside and beyond the action's bounds (the rotation clipped by its norm)."""
+    env = make(control_mode=contract.WAYPOINT_MODE)
+    env.reset(seed=1)
+    u = env.unwrapped
+    scale = contract.action_scale(contract.WAYPOINT_MODE, np.float64)
+    rng = np.random.default_rng(1)
+    arm = u.agent.controller.controllers["arm"]
+    for k in range(6):
+        a = np.concatenate([rng.uniform(-0.3, 0.3, 2), [rng.uniform(0.0, 0.3)],  # up: the floor never binds
+                            rng.uniform(-1.0, 1.0, 3) * (2.0 if k % 2 else 0.5), [1.0]])
+        tcp = contract.tcp_pose(u.agent.robot.get_qpos()[0, :7].numpy())
+        expected = contract.target_pose(tcp, a * scale)
+        env.step(a.astype(np.float32))
+        got = arm._target_pose.raw_pose[0].numpy()
+        assert np.allclose(got[:3], expected[:3], atol=1e-5), (got, expected)
+        assert abs(np.dot(got[3:], expected[3:])) > 1 - 1e-6, (got, expected)
+        assert expected[3] >= 0
     env.close()

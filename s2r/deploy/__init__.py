@@ -3,4 +3,13 @@ nothing here imports ManiSkill or SAPIEN (import-linter checks it), and torch lo
 
 from .bundle import BundleError, Policy, check_bundle_files, load_policy
 
-__all__ = ["BundleError", "Policy", "check_bundle_files", "load_policy"]
+__all__ = ["BundleError", "Command", "Onboard", "Policy", "check_bundle_files", "load_policy"]
+
+
+def __getattr__(name: str):
+    # the on-robot runner needs the decoders (cv2, mcap): loaded when asked for, so that a bundle check stays light
+    if name in ("Command", "Onboard"):
+        from . import onboard
+
+        return getattr(onboard, name)
+    raise AttributeError(f"module 's2r.deploy' has no attribute {name!r}")

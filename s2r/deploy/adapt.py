@@ -9,7 +9,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from .decode import Decoded
+from .decode import Decoded, compressed_size_hint, decode, raw_size
 
 
 @dataclass
@@ -58,6 +58,24 @@ def plan_crop(width: int, height: int, image_meta: dict, intrinsics: Optional[di
             reduce = r
             break
     return CropPlan(cx - hw, cy - hh, cx + hw, cy + hh, reduce, note, mismatch)
+
+
+def plan_for(kind: str, msg, image_meta: dict, intrinsics: Optional[dict]) -> CropPlan:
+    """plan_crop for a stream's frames, sized from one message (its header where it tells, else decoded)."""
+    hint = compressed_size_hint(msg) if kind == "compressed" else raw_size(msg)
+    if hint is None:
+        h, w = decode(kind, msg, 1).image.shape[:2]
+    else:
+        w, h = hint
+    return plan_crop(w, h, image_meta, intrinsics)
+
+
+def policy_view(kind: str, msg, plan: CropPlan, size: int) -> tuple[Decoded, Optional[np.ndarray]]:
+    """One image message decoded (reduced where the plan allows) and adapted: (Decoded, the policy's uint8 RGB
+    [size, size, 3]), or (Decoded, None) for a depth frame. The one path from a camera message to the policy's
+    input, for the replay and for the robot (s2r.deploy.onboard)."""
+    d = decode(kind, msg, plan.reduce)
+    return (d, None) if d.kind == "depth" else (d, adapt(d, plan, size))
 
 
 def adapt(frame: Decoded, plan: CropPlan, size: int) -> np.ndarray:

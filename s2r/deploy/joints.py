@@ -26,6 +26,25 @@ def _index_of(names: list[str]) -> Optional[list[Optional[int]]]:
     return out if all(i is not None for i in out[:len(contract.ARM_JOINTS)]) else None
 
 
+def joint_positions(names, positions) -> Optional[np.ndarray]:
+    """A JointState's positions in the contract's joint order (contract.JOINTS), matched by name or alias; the
+    finger joints it lacks are NaN. None where it lacks one of the arm's joints (or has fewer positions than
+    names)."""
+    names, positions = list(names), list(positions)
+    idx = _index_of(names)
+    if idx is None or len(positions) < len(names):
+        return None
+    return np.array([positions[i] if i is not None else np.nan for i in idx], np.float64)
+
+
+def robot_state(q: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """The policy's state (contract.STATE) from the contract's joint positions, NaN ones (finger joints a log or
+    a driver lacks) taken from ``fallback`` (a state, the sim reference's mean), the tcp pose from the contract's
+    forward kinematics."""
+    q9 = np.where(np.isnan(q), fallback[:len(contract.JOINTS)], q)
+    return contract.state_vector(q9, contract.tcp_pose(q9[:len(contract.ARM_JOINTS)]))
+
+
 class JointTrack:
     """JointState messages as they are read, and the policy's state at a frame's time."""
 
@@ -36,13 +55,12 @@ class JointTrack:
         self.unmatched: Optional[list[str]] = None
 
     def add(self, topic: str, stamp: int, msg) -> None:
-        names, pos = list(field(msg, "name", []) or []), list(field(msg, "position", []) or [])
-        idx = _index_of(names)
-        if idx is None or len(pos) < len(names):
+        names = list(field(msg, "name", []) or [])
+        # finger joints the log lacks (or names another way) stay NaN: the sim's mean fills them in
+        q = joint_positions(names, field(msg, "position", []) or [])
+        if q is None:
             self.unmatched = names
             return
-        # finger joints the log lacks (or names another way) stay NaN: the sim's mean fills them in
-        q = np.array([pos[i] if i is not None else np.nan for i in idx], np.float64)
         k = bisect.bisect(self.stamps, stamp)
         self.stamps.insert(k, stamp)
         self.q.insert(k, q)
@@ -58,9 +76,7 @@ class JointTrack:
                        default=None)
             if best is None or abs(self.stamps[best] - t) > MAX_LAG_NS:
                 continue
-            q = self.q[best]
-            q9 = np.where(np.isnan(q), fallback[:len(contract.JOINTS)], q)
-            out[k] = contract.state_vector(q9, contract.tcp_pose(q9[:len(contract.ARM_JOINTS)]))
+            out[k] = robot_state(self.q[best], fallback)
             lags[k] = abs(self.stamps[best] - t)
         return out, lags
 

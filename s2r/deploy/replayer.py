@@ -18,9 +18,9 @@ from s2r import contract
 from s2r.gap import ColorStats, OODScorer
 from s2r.progress import tqdm
 
-from .adapt import CropPlan, adapt, plan_crop, thumbnail
+from .adapt import CropPlan, plan_for, policy_view, thumbnail
 from .bundle import BundleError, Policy
-from .decode import UnsupportedEncoding, compressed_size_hint, decode, frame_id, raw_size, stamp_ns
+from .decode import UnsupportedEncoding, frame_id, stamp_ns
 from .joints import JointTrack, object_report
 from .reader import LogError, camera_info, classify, info_topic_for, iter_messages, pair_calibration, scan
 
@@ -161,14 +161,8 @@ class Replayer:
         """(Decoded, adapted image), (Decoded, None) for depth, or (the exception, None) for a frame that fails."""
         try:
             if st.plan is None or (intr is not None and st.plan.note.startswith("no CameraInfo")):
-                hint = compressed_size_hint(m.msg) if st.kind == "compressed" else raw_size(m.msg)
-                if hint is None:
-                    h, w = decode(st.kind, m.msg, 1).image.shape[:2]
-                else:
-                    w, h = hint
-                st.plan = plan_crop(w, h, self.meta["observation"]["image"], intr)
-            d = decode(st.kind, m.msg, st.plan.reduce)
-            return (d, None) if d.kind == "depth" else (d, adapt(d, st.plan, self.size))
+                st.plan = plan_for(st.kind, m.msg, self.meta["observation"]["image"], intr)
+            return policy_view(st.kind, m.msg, st.plan, self.size)
         except Exception as e:  # noqa: BLE001  (a corrupt frame is counted and skipped; unsupported is named)
             return e, None
 
