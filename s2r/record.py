@@ -73,13 +73,17 @@ def run(cfg: RecordConfig) -> dict:
     out, written = Path(cfg.out), {}
     # a temporary file of its own (mkstemp), renamed over OUT when whole: two `s2r transfer` runs sharing a folder
     # may record one domain's log at once, and each then writes the same bytes instead of both into one file
-    atomic_write(out, lambda tmp: written.update(frames=_write_episodes(tmp, env, DiceExpert(env), policy, cfg)))
+    atomic_write(out, lambda tmp: written.update(_write_episodes(tmp, env, DiceExpert(env), policy, cfg)))
     env.close()
-    return dict(out=str(out), episodes=cfg.episodes, frames=written["frames"], bytes=out.stat().st_size)
+    wins = written["successes"]
+    return dict(out=str(out), episodes=cfg.episodes, frames=written["frames"], bytes=out.stat().st_size,
+                driver="policy" if policy is not None else "expert", success_rate=sum(wins) / len(wins),
+                successes=wins)
 
 
-def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
-    """The episodes, expert- or policy-driven, as one MCAP at ``tmp``; returns the frames written."""
+def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> dict:
+    """The episodes, expert- or policy-driven, as one MCAP at ``tmp``; returns the frames written and each
+    episode's success (a policy-driven log's closed loop through the path the robot runs it by)."""
     from mcap_ros2.writer import Writer
 
     from s2r.deploy.ros2msgs import SCHEMAS
@@ -87,7 +91,7 @@ def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
     u = env.unwrapped
     scale = contract.action_scale(cfg.env.control_mode, np.float64)
     rc = u.hand_camera.camera._render_cameras[0]
-    frames = 0
+    frames, successes = 0, []
     t_ns = 1_700_000_000 * 1_000_000_000  # a fixed epoch: the same seed writes the same bytes
     period_ns = int(1e9 / u.control_freq)
     with open(tmp, "wb") as f:
@@ -96,6 +100,7 @@ def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
         bar = tqdm(range(cfg.episodes), desc="record", unit="ep")
         for ep in bar:
             obs, info = env.reset(seed=cfg.seed + ep)
+            won = False
             for step in range(cfg.env.max_episode_steps + 1):
                 rgb = obs["sensor_data"]["hand_camera"]["rgb"][0].cpu().numpy()
                 K = rc.get_intrinsic_matrix()
@@ -116,12 +121,14 @@ def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> int:
                                "data_offset": 0}, "data": [float(x) for x in a_ctrl]},
                     log_time=t_ns, publish_time=t_ns)
                 obs, _, term, trunc, info = env.step(action.astype(np.float32))
+                won = won or bool(info["success"].any())
                 t_ns += period_ns
                 if bool(term.any() or trunc.any()):
                     break
+            successes.append(int(won))
             t_ns += 10 * period_ns  # a gap between episodes
         w.finish()
-    return frames
+    return dict(frames=frames, successes=successes)
 
 
 def write_observation(w, sch: dict, t_ns: int, rgb, K, robot, cfg: RecordConfig) -> tuple[bytes, np.ndarray]:

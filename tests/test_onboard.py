@@ -2,6 +2,7 @@
 path; the log `s2r record` writes is stepped through it as a robot would run it."""
 
 import csv
+import json
 
 import cv2
 import numpy as np
@@ -33,6 +34,9 @@ def own_log(bundle, tmp_path_factory):
     r = run_cli("record", "--out", str(d / "own.mcap"), "--episodes", "1", "--seed", "4", "--log-size", "128",
                 "--policy", str(bundle))
     assert r.returncode == 0, r.stderr[-2000:]
+    # the episodes' outcomes, acted on through Onboard: the robot path's closed loop in simulation
+    rec = json.loads(r.stdout.strip().splitlines()[-1])
+    assert rec["driver"] == "policy" and len(rec["successes"]) == 1 and rec["success_rate"] in (0.0, 1.0)
     r = run_cli("replay", "--policy", str(bundle), "--mcap", str(d / "own.mcap"), "--out", str(d / "rep"),
                 "--no-figures", "--no-virtual-loop", "--no-reaim", "--no-tta")
     assert r.returncode == 0, r.stderr[-2000:]
