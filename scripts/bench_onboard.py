@@ -34,6 +34,11 @@ def timed(args: list[str]) -> tuple[float, str]:
     return round(time.time() - t, 1), r.stdout
 
 
+def _relative(path: Path) -> str:
+    path = path.resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", type=Path, default=ROOT / "s2r" / "pretrained" / "gen3_grasp_dice")
@@ -49,7 +54,7 @@ def main() -> None:
         sim = json.loads((Path(d) / "eval.json").read_text())["successes"]
     pairs = list(zip(onboard, sim))
     res = dict(command="python scripts/bench_onboard.py " + " ".join(sys.argv[1:]), commit=git_commit(),
-               date=str(datetime.date.today()), machine="2 CPU cores, lavapipe", policy=str(args.policy),
+               date=str(datetime.date.today()), machine="2 CPU cores, lavapipe", policy=_relative(args.policy),
                seeds=[args.seed, args.seed + args.episodes - 1],
                onboard=dict(successes=sum(onboard), seconds=t_rec), eval=dict(successes=sum(sim), seconds=t_eval),
                agree=sum(a == b for a, b in pairs), onboard_only=sum(a > b for a, b in pairs),
