@@ -127,6 +127,11 @@ class GripperMap:
         """The pads' distance (m) the command g settles at with nothing between the fingers."""
         return 2.0 * np.clip(self.finger_target(g), 0.0, self.stroke / 2)
 
+    def closure(self, g):
+        """The command as a normalized gripper position, 0 fully open .. 1 closed: the form a Robotiq 2F-85's
+        driver (and the Kortex API's gripper command) takes."""
+        return 1.0 - self.opening(g) / self.stroke
+
     def command_for_opening(self, opening_m: float) -> float:
         """The command whose free opening is ``opening_m`` (0 < opening <= stroke)."""
         return float(2.0 * (opening_m / 2 - self.low) / (self.high - self.low) - 1.0)

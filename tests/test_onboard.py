@@ -61,6 +61,7 @@ def test_a_recorded_log_stepped_on_board_gives_the_replays_actions(bundle, own_l
         tcp = contract.tcp_pose(np.asarray(js.position)[:7])
         assert np.allclose(cmd.tcp_target, contract.target_pose(tcp, cmd.action))
         assert cmd.opening_m == pytest.approx(float(contract.GRIPPER.opening(cmd.action[-1])))
+        assert cmd.closure == pytest.approx(1 - cmd.opening_m / contract.GRIPPER.stroke)
         assert set(cmd.as_dict()["action"]) == set(contract.ACTION.names)
     assert robot.crop_note.startswith("CameraInfo")
 
@@ -83,6 +84,15 @@ def test_a_drivers_names_and_a_raw_array_give_the_same_command(bundle, own_log):
     # only the arm's seven joints: the fingers' opening is the sim reference's mean
     arm_only = robot.state(js.name[:7], js.position[:7])
     assert np.allclose(arm_only[:7], js.position[:7]) and np.all(np.isfinite(arm_only))
+
+
+def test_the_gripper_command_as_a_drivers_normalized_position():
+    """g = +1 opens the pads their whole stroke (closure 0), g = 0 to 32.5 mm, and every g from the closing
+    threshold down is fully closed (1), as policy.json's gripper text says."""
+    grip = contract.GRIPPER
+    assert grip.closure(1.0) == pytest.approx(0.0) and grip.closure(-1.0) == pytest.approx(1.0)
+    assert grip.closure(0.0) == pytest.approx(1 - 0.0325 / 0.085)
+    assert grip.closure(grip.command_for_opening(0.0)) == pytest.approx(1.0)
 
 
 def test_bad_input_on_board_is_named_in_one_line(bundle):

@@ -41,11 +41,13 @@ class Command:
     """each finger joint's target (contract.GRIPPER; below 0 keeps force on the object)"""
     opening_m: float
     """the pads' distance that target settles at with nothing between them"""
+    closure: float
+    """the same as a normalized gripper position, 0 open .. 1 closed (contract.GRIPPER.closure)"""
 
     def as_dict(self) -> dict:
         return dict(action=dict(zip(contract.ACTION.names, map(float, self.action))),
                     tcp_target=[float(x) for x in self.tcp_target], finger_target_m=self.finger_target_m,
-                    opening_m=self.opening_m)
+                    opening_m=self.opening_m, closure=self.closure)
 
 
 class Onboard:
@@ -110,7 +112,8 @@ class Onboard:
         action = self.policy.act(self.frame(image), state)[0].astype(np.float64)
         g = float(action[-1])
         target = contract.target_pose(state[contract.STATE.slice("tcp_pose")], action, self.control_mode)
-        return Command(action, target, float(contract.GRIPPER.finger_target(g)), float(contract.GRIPPER.opening(g)))
+        grip = contract.GRIPPER
+        return Command(action, target, float(grip.finger_target(g)), float(grip.opening(g)), float(grip.closure(g)))
 
     def _plan(self, key: tuple, make) -> CropPlan:
         if key not in self.plans:
