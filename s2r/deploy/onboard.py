@@ -67,11 +67,13 @@ class Onboard:
         ref = self.policy.reference
         self.fallback = None if ref is None else np.asarray(ref["state_mean"], np.float32)
         self.plans: dict[tuple, CropPlan] = {}
+        self.plan: Optional[CropPlan] = None
+        """the crop the last frame took"""
 
     @property
     def crop_note(self) -> Optional[str]:
-        """How the last frame size's crop was made (with the camera's intrinsics, or a centre square without)."""
-        return next(reversed(self.plans.values())).note if self.plans else None
+        """How the last frame's crop was made (with the camera's intrinsics, or a centre square without)."""
+        return self.plan.note if self.plan else None
 
     def frame(self, image) -> np.ndarray:
         """The policy's input (uint8 RGB [size, size, 3]) from an RGB or mono uint8 array as the driver gives it, or
@@ -93,10 +95,10 @@ class Onboard:
             raise ValueError(f"image: a {decoded.encoding} depth frame; the policy takes the colour stream")
         return view
 
-    def state(self, joint_names, joint_positions_) -> np.ndarray:
+    def state(self, joint_names, positions) -> np.ndarray:
         """The policy's state (contract.STATE) from a JointState's names and positions (the simulator's names or a
         driver's aliases, contract.JOINT_ALIASES)."""
-        q = joint_positions(joint_names, joint_positions_)
+        q = joint_positions(joint_names, positions)
         if q is None:
             raise ValueError(f"joint state: names {list(joint_names)} lack one of the arm's joints "
                              f"{list(contract.ARM_JOINTS)} (or their aliases in contract.JOINT_ALIASES), or give "
@@ -106,9 +108,9 @@ class Onboard:
                              "in for them; pass the gripper's joints too")
         return robot_state(q, self.fallback if self.fallback is not None else np.zeros(len(contract.STATE)))
 
-    def step(self, image, joint_names, joint_positions_) -> Command:
+    def step(self, image, joint_names, positions) -> Command:
         """One decision: the frame and the joint state at its time in, the command out."""
-        state = self.state(joint_names, joint_positions_)
+        state = self.state(joint_names, positions)
         action = self.policy.act(self.frame(image), state)[0].astype(np.float64)
         g = float(action[-1])
         target = contract.target_pose(state[contract.STATE.slice("tcp_pose")], action, self.control_mode)
@@ -118,4 +120,5 @@ class Onboard:
     def _plan(self, key: tuple, make) -> CropPlan:
         if key not in self.plans:
             self.plans[key] = make()
-        return self.plans[key]
+        self.plan = self.plans[key]
+        return self.plan
