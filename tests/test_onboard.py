@@ -42,7 +42,8 @@ def own_log(bundle, tmp_path_factory):
     assert r.returncode == 0, r.stderr[-2000:]
     with open(d / "rep" / "actions.csv") as f:
         rows = [[float(x) for x in row[2:]] for row in list(csv.reader(f))[1:]]
-    return d / "own.mcap", np.array(rows)
+    (topic,) = json.loads((d / "rep" / "report.json").read_text())["files"][0]["topics"]
+    return d / "own.mcap", np.array(rows), topic["gap"]["ood"]
 
 
 def test_a_recorded_log_stepped_on_board_gives_the_replays_actions(bundle, own_log):
@@ -51,12 +52,14 @@ def test_a_recorded_log_stepped_on_board_gives_the_replays_actions(bundle, own_l
     tcp from the pose the joint angles give."""
     from s2r.deploy import Onboard
 
-    log, replayed = own_log
+    log, replayed, ood = own_log
     info, frames = _log_messages(log)
     robot = Onboard(bundle, camera_info=info)
     assert len(frames) == len(replayed) >= 3
+    scores = []
     for (img, js), want in zip(frames, replayed):
         cmd = robot.step(img, js.name, js.position)
+        scores.append(cmd.ood)
         assert np.allclose(cmd.action, want, atol=1e-5), (cmd.action, want)
         tcp = contract.tcp_pose(np.asarray(js.position)[:7])
         assert np.allclose(cmd.tcp_target, contract.target_pose(tcp, cmd.action))
@@ -64,6 +67,9 @@ def test_a_recorded_log_stepped_on_board_gives_the_replays_actions(bundle, own_l
         assert cmd.closure == pytest.approx(1 - cmd.opening_m / contract.GRIPPER.stroke)
         assert set(cmd.as_dict()["action"]) == set(contract.ACTION.names)
     assert robot.crop_note.startswith("CameraInfo")
+    # each frame's OOD score, the replay's: the same scorer on the same features
+    assert np.mean(scores) == pytest.approx(ood["mean"], rel=1e-4)
+    assert max(scores) == pytest.approx(ood["max"], rel=1e-4)
 
 
 def test_a_drivers_names_and_a_raw_array_give_the_same_command(bundle, own_log):

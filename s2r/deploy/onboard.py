@@ -21,6 +21,7 @@ from typing import Optional
 import numpy as np
 
 from s2r import contract
+from s2r.gap import OODScorer
 
 from .adapt import CropPlan, adapt, plan_crop, plan_for, policy_view
 from .bundle import Policy, load_policy
@@ -43,11 +44,15 @@ class Command:
     """the pads' distance that target settles at with nothing between them"""
     closure: float
     """the same as a normalized gripper position, 0 open .. 1 closed (contract.GRIPPER.closure)"""
+    ood: Optional[float] = None
+    """the frame's OOD score as `s2r replay` reports it (Mahalanobis distance to the sim reference's features, in
+    units of its 99th percentile): above 1 the frame lies further out than 99% of what the policy trained on, a
+    moment to hold the arm and look (None for a bundle without sim_reference.npz)"""
 
     def as_dict(self) -> dict:
         return dict(action=dict(zip(contract.ACTION.names, map(float, self.action))),
                     tcp_target=[float(x) for x in self.tcp_target], finger_target_m=self.finger_target_m,
-                    opening_m=self.opening_m, closure=self.closure)
+                    opening_m=self.opening_m, closure=self.closure, ood=self.ood)
 
 
 class Onboard:
@@ -66,6 +71,7 @@ class Onboard:
         self.control_mode = self.policy.meta["env"]["control_mode"]
         ref = self.policy.reference
         self.fallback = None if ref is None else np.asarray(ref["state_mean"], np.float32)
+        self.ood = None if ref is None else OODScorer(ref["feature_mean"], ref["feature_cov"], ref["feature_sample"])
         self.plans: dict[tuple, CropPlan] = {}
         self.plan: Optional[CropPlan] = None
         """the crop the last frame took"""
@@ -110,12 +116,18 @@ class Onboard:
 
     def step(self, image, joint_names, positions) -> Command:
         """One decision: the frame and the joint state at its time in, the command out."""
+        import torch
+
         state = self.state(joint_names, positions)
-        action = self.policy.act(self.frame(image), state)[0].astype(np.float64)
-        g = float(action[-1])
+        with torch.no_grad():  # one pass gives the action and the features the OOD score is of, as in the replay
+            feats, act = self.policy.module.features_and_action(torch.from_numpy(self.frame(image))[None],
+                                                                torch.from_numpy(state)[None])
+        action, g = act[0].numpy().astype(np.float64), float(act[0, -1])
         target = contract.target_pose(state[contract.STATE.slice("tcp_pose")], action, self.control_mode)
         grip = contract.GRIPPER
-        return Command(action, target, float(grip.finger_target(g)), float(grip.opening(g)), float(grip.closure(g)))
+        ood = None if self.ood is None else float(self.ood(feats.numpy())[0])
+        return Command(action, target, float(grip.finger_target(g)), float(grip.opening(g)), float(grip.closure(g)),
+                       ood)
 
     def _plan(self, key: tuple, make) -> CropPlan:
         if key not in self.plans:
