@@ -63,6 +63,7 @@ def test_a_recorded_log_stepped_on_board_gives_the_replays_actions(bundle, own_l
         assert np.allclose(cmd.action, want, atol=1e-5), (cmd.action, want)
         tcp = contract.tcp_pose(np.asarray(js.position)[:7])
         assert np.allclose(cmd.tcp_target, contract.target_pose(tcp, cmd.action))
+        assert cmd.tcp_target[2] >= contract.FLOOR_Z - 1e-6  # policy.pt keeps its targets above the table
         assert cmd.opening_m == pytest.approx(float(contract.GRIPPER.opening(cmd.action[-1])))
         assert cmd.closure == pytest.approx(1 - cmd.opening_m / contract.GRIPPER.stroke)
         assert set(cmd.as_dict()["action"]) == set(contract.ACTION.names)
