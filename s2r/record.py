@@ -101,17 +101,20 @@ def _write_episodes(tmp: Path, env, expert, policy, cfg: RecordConfig) -> dict:
         for ep in bar:
             obs, info = env.reset(seed=cfg.seed + ep)
             won = False
+            K = rc.get_intrinsic_matrix()  # the episode's camera: its field of view is drawn at reset
+            runner = None if policy is None else onboard(policy, K, cfg.log_size)
             for step in range(cfg.env.max_episode_steps + 1):
                 rgb = obs["sensor_data"]["hand_camera"]["rgb"][0].cpu().numpy()
-                K = rc.get_intrinsic_matrix()
                 jpg, q = write_observation(w, sch, t_ns, rgb, K, u.agent.robot, cfg)
                 if cfg.depth:
                     write_depth(w, sch, t_ns, obs["sensor_data"]["hand_camera"]["depth"][0].cpu().numpy(), K, cfg)
                 frames += 1
                 if step == cfg.env.max_episode_steps:
                     break
-                if policy is not None:
-                    a_ctrl = act_as_replay(onboard(policy, K, cfg.log_size), jpg, q)
+                if runner is not None:
+                    # through the path a robot runs the bundle by (s2r.deploy.Onboard: the replay's decoder,
+                    # adapter and joint matching) on the JPEG as written: `s2r replay` of the log then reproduces it
+                    a_ctrl = runner.step({"format": JPEG_FORMAT, "data": jpg}, contract.JOINTS, q).action
                     action = a_ctrl / scale
                 else:
                     action = expert.act()[0].cpu().numpy()
@@ -174,17 +177,9 @@ def write_depth(w, sch: dict, t_ns: int, depth, K, cfg: RecordConfig) -> None:
 
 
 def onboard(policy, K: np.ndarray, size: int):
-    """The bundle as a robot runs it (s2r.deploy.Onboard), with the logged CameraInfo's intrinsics: this
-    episode's camera (its field of view is randomized per episode)."""
+    """The bundle as a robot runs it (s2r.deploy.Onboard), with the intrinsics the log's CameraInfo carries."""
     from s2r.deploy import Onboard
 
     return Onboard(policy, dict(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
                                 width=size, height=size))
 
-
-def act_as_replay(runner, jpg: bytes, q: np.ndarray) -> np.ndarray:
-    """The bundle's action (controller units) on a logged frame, through the path a robot runs it by
-    (s2r.deploy.Onboard, the replay's own decoder, adapter and joint matching): the JPEG as written, the state from
-    the logged joint angles and the contract's forward kinematics. `s2r replay` of the log then reproduces these
-    actions."""
-    return runner.step({"format": JPEG_FORMAT, "data": jpg}, contract.JOINTS, q).action
